@@ -1,0 +1,333 @@
+"""The one configuration schema: every parameter the paper names, with its value as default.
+
+Sections follow the paper: Table 2 (controllers and common navigation parameters), the speed
+schedule, the localization quality gates (Sec. Coordinate and Localization Conventions), the
+safety chain (Sec. Safety, Arbitration, and Operational Behavior), the evaluation protocol
+(Sec. Evaluation Design), plus the appliance's own settings (ports, server, simulator).
+
+This module is pure (no file I/O): ``app.config`` loads a YAML/JSON file into :class:`Config`.
+No other module holds these numbers; code reads them from a ``Config`` instance.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+# ---------------------------------------------------------------- control (Table 2)
+
+
+class CommonControl(_Section):
+    """Table 2, "Common" rows, and the shared speed schedule (Sec. Path-Following Controllers)."""
+
+    control_rate_hz: float = Field(10.0, gt=0, description="T_c = 1/rate = 0.1 s")
+    v_ref_mps: float = Field(1.0, gt=0, description="nominal speed v_ref")
+    omega_max_radps: float = Field(0.65, gt=0, description="|omega| <= omega_max")
+    goal_radius_m: float = Field(0.30, gt=0, description="r_g")
+    alignment_threshold_rad: float = Field(0.10, gt=0, description="in-place turn until |e_psi| < this")
+    cross_track_abort_m: float = Field(1.0, gt=0, description="hard |e_y| > 1.0 m abort")
+    min_speed_ratio: float = Field(0.2, ge=0, le=1, description="one floor on the scheduled speed as a whole")
+    start_ramp_m: float = Field(2.0, ge=0, description="initial ramp length along the segment")
+    start_ramp_initial_ratio: float = Field(0.5, ge=0, le=1, description="speed fraction at segment start")
+    terminal_ramp_m: float = Field(3.0, ge=0, description="terminal ramp: v_d reduced over the final 3 m")
+    max_state_age_s: float = Field(0.25, gt=0, description="follower rejects a state older than this")
+
+    @property
+    def period_s(self) -> float:
+        return 1.0 / self.control_rate_hz
+
+
+class AlignmentTurn(_Section):
+    """In-place proportional turn before forward motion on a new segment."""
+
+    gain: float = Field(1.0, gt=0, description="omega = gain * e_psi")
+    min_rate_radps: float = Field(0.3, ge=0, description="floor so the turn finishes against friction")
+    max_rate_radps: float = Field(0.5, gt=0, description="cap, below omega_max")
+
+
+class PurePursuit(_Section):
+    """Eq. (pp)."""
+
+    lookahead_min_m: float = Field(1.5, gt=0)
+    lookahead_max_m: float = Field(6.0, gt=0)
+    lookahead_gain_s: float = Field(2.5, gt=0, description="k_L")
+    epsilon_l_m: float = Field(1e-6, gt=0, description="epsilon_L guard on the look-ahead distance")
+
+
+class PID(_Section):
+    """Eqs. (pid) and (pid-map)."""
+
+    kp: float = 0.45
+    ki: float = 0.05
+    kd: float = 0.20
+    v_perp_max_mps: float = Field(0.4, gt=0)
+    epsilon_m: float = Field(0.5, gt=0, description="virtual point ahead of the chassis")
+    k_psi: float = 1.35
+    # Anti-windup (documented in nav.controllers.pid): the integral only accumulates while
+    # |e_y| is inside this band (conditional integration), and K_i*I is clamped to +-v_perp_max.
+    integral_band_m: float = Field(0.10, gt=0, description="integrate only while |e_y| <= band")
+
+
+class NMPC(_Section):
+    """Eqs. (nmpc-dynamics) and (nmpc-cost); Table 2 NMPC rows."""
+
+    horizon: int = Field(8, ge=1, description="N")
+    dt_pred_s: float = Field(0.25, gt=0, description="Delta t_p, distinct from T_c")
+    q_y: float = 8.0
+    q_psi: float = 4.0
+    q_g: float = 2.0
+    q_y_f: float = 12.0
+    q_psi_f: float = 8.0
+    q_g_f: float = 6.0
+    r_v: float = 0.8
+    r_omega: float = 0.4
+    r_dv: float = 0.5
+    r_domega: float = 1.2
+    q_s: float = 1.0
+    v_min_mps: float = Field(0.0, ge=0)
+    max_iter: int = Field(40, ge=1)
+    tol: float = Field(1e-3, gt=0)
+    deadline_ms: float = Field(50.0, gt=0, description="solve-time budget; past it the fallback applies")
+
+
+class Hybrid(_Section):
+    """Eq. (hybrid): segment classes."""
+
+    nmpc_max_m: float = Field(3.0, gt=0, description="L_i <= 3 m -> NMPC")
+    pid_min_m: float = Field(15.0, gt=0, description="L_i >= 15 m -> PID; between -> PP")
+
+
+class Control(_Section):
+    common: CommonControl = CommonControl()
+    alignment: AlignmentTurn = AlignmentTurn()
+    pp: PurePursuit = PurePursuit()
+    pid: PID = PID()
+    nmpc: NMPC = NMPC()
+    hybrid: Hybrid = Hybrid()
+    default_controller: Literal["pp", "pid", "nmpc", "hybrid"] = "hybrid"
+
+
+# ---------------------------------------------------------------- localization
+
+
+class Datum(_Section):
+    """Session datum: first accepted RTK-fixed fix, or a surveyed datum."""
+
+    mode: Literal["first_fix", "surveyed"] = "first_fix"
+    lat_deg: float | None = Field(None, ge=-90, le=90)
+    lon_deg: float | None = Field(None, ge=-180, le=180)
+    h_m: float = 0.0
+
+    @model_validator(mode="after")
+    def _surveyed_needs_coordinates(self) -> "Datum":
+        if self.mode == "surveyed" and (self.lat_deg is None or self.lon_deg is None):
+            raise ValueError("datum.mode 'surveyed' needs lat_deg and lon_deg")
+        return self
+
+
+class SingleGnssImu(_Section):
+    """Eq. (imu-yaw) and the single-branch skew rule."""
+
+    yaw_sign: float = Field(1.0, description="m_psi")
+    yaw_offset_deg: float = Field(90.0, description="psi_off")
+    max_skew_s: float = Field(0.25, gt=0, description="|t_heading - t_position| <= 0.25 s")
+    required_quality: int = Field(4, description="GGA quality: RTK fixed")
+    max_imu_age_s: float = Field(0.25, gt=0, description="an IMU sample older than this is lost")
+
+
+class DualGnss(_Section):
+    """Eq. (dual-yaw), the midpoint construction and every dual gate."""
+
+    baseline_m: float = Field(1.18, gt=0)
+    baseline_tolerance_m: float = Field(0.05, gt=0)
+    alpha_b_deg: float = Field(-90.0, description="CW offset robot forward -> ANT1->ANT2 (ANT2 left)")
+    delta_chi_deg: float = Field(0.0, description="residual heading correction")
+    pitch_sign: float = Field(1.0, description="-1 if the receiver reports pitch reversed")
+    required_quality: int = 4
+    max_diff_age_s: float = Field(3.0, gt=0)
+    required_sol_status: str = "SOL_COMPUTED"
+    required_pos_type: str = "NARROW_INT"
+    max_heading_sd_deg: float = Field(1.0, gt=0)
+    min_heading_sats: int = Field(6, ge=0)
+    max_heading_age_s: float = Field(0.3, gt=0)
+    max_skew_s: float = Field(0.2, gt=0)
+
+
+class HeadingCheck(_Section):
+    """Heading vs course-over-ground plausibility (rownav's own gate, not in the paper)."""
+
+    enabled: bool = True
+    min_speed_mps: float = Field(0.3, gt=0)
+    max_yaw_rate_radps: float = Field(0.05, gt=0, description="'driving straight' below this")
+    max_disagreement_deg: float = Field(10.0, gt=0)
+    hold_s: float = Field(2.0, gt=0)
+    min_baseline_m: float = Field(0.3, gt=0, description="course from fixes at least this far apart")
+
+
+class Localization(_Section):
+    source: Literal["single", "dual"] = "dual"
+    datum: Datum = Datum()
+    single: SingleGnssImu = SingleGnssImu()
+    dual: DualGnss = DualGnss()
+    heading_check: HeadingCheck = HeadingCheck()
+
+
+# ---------------------------------------------------------------- safety chain
+
+
+class Mux(_Section):
+    """Command arbitration (Sec. Safety): priorities and per-source timeouts (0.5-1.0 s)."""
+
+    keyboard_priority: int = 255
+    safety_priority: int = 200
+    default_priority: int = 20
+    navigation_priority: int = 10
+    keyboard_timeout_s: float = Field(0.5, ge=0.5, le=1.0)
+    safety_timeout_s: float = Field(0.5, ge=0.5, le=1.0)
+    default_timeout_s: float = Field(1.0, ge=0.5, le=1.0)
+    navigation_timeout_s: float = Field(0.5, ge=0.5, le=1.0)
+
+
+class Bridge(_Section):
+    """Serial bridge: protective clamps and the 0.6 s watchdog checked every 0.1 s."""
+
+    v_clamp_mps: float = Field(2.0, gt=0)
+    w_clamp_radps: float = Field(1.5, gt=0)
+    watchdog_s: float = Field(0.6, gt=0)
+    watchdog_check_s: float = Field(0.1, gt=0)
+    firmware_watchdog_s: float = Field(0.75, gt=0)
+    can_rate_hz: float = Field(20.0, gt=0)
+
+
+class Runs(_Section):
+    """Appliance run policy (issue 4): dropouts, approach limit."""
+
+    dropout_debounce_s: float = Field(1.0, ge=0, description="valid this long before continuing")
+    dropout_pause_s: float = Field(10.0, gt=0, description="past this the run is paused")
+    approach_limit_m: float = Field(30.0, gt=0, description="first waypoint farther -> 409")
+
+
+class Safety(_Section):
+    mux: Mux = Mux()
+    bridge: Bridge = Bridge()
+    runs: Runs = Runs()
+
+
+# ---------------------------------------------------------------- evaluation
+
+
+class Evaluation(_Section):
+    """Sec. Evaluation Design."""
+
+    acquisition_corridor_m: float = Field(0.05, gt=0)
+    acquisition_span_m: float = Field(2.0, gt=0)
+    envelope_m: float = Field(0.20, gt=0, description="post-acquisition error envelope")
+    percentile: float = Field(95.0, gt=0, lt=100)
+
+
+# ---------------------------------------------------------------- hardware ports
+
+
+class SerialPort(_Section):
+    url: str = Field(..., description="device path, socket://host:port or loop://")
+    baud: int = Field(115200, gt=0)
+    reopen_backoff_min_s: float = Field(0.5, gt=0)
+    reopen_backoff_max_s: float = Field(10.0, gt=0)
+
+
+class Receivers(_Section):
+    """Ports and message periods, per hardware set-up."""
+
+    gnss: SerialPort = SerialPort(url="/dev/serial/by-id/usb-Emlid_ReachRS3-if02", baud=115200)
+    imu: SerialPort = SerialPort(url="/dev/serial/by-id/usb-1a86_USB_Serial-if00-port0", baud=9600)
+    um982: SerialPort = SerialPort(url="/dev/serial/by-id/usb-1a86_USB_Serial-if00-port0", baud=115200)
+    feather: SerialPort = SerialPort(url="/dev/serial/by-id/usb-Adafruit_Feather_M4_CAN-if00", baud=115200)
+    gnss_period_s: float = Field(0.1, gt=0, description="GGA / UNIHEADINGA at 10 Hz")
+    imu_rate_hz: int = Field(20, gt=0, description="HWT905 configured output rate")
+    configure_on_start: bool = True
+
+
+class Ntrip(_Section):
+    """NTRIP client for UM982 corrections. Credentials: here or ROWNAV_NTRIP_USER/PASSWORD."""
+
+    enabled: bool = False
+    host: str = ""
+    port: int = Field(2101, gt=0, lt=65536)
+    mountpoint: str = ""
+    username: str = ""
+    password: str = Field("", repr=False)
+    version: Literal[1, 2] = 2
+    tls: bool = False
+    gga_upload_period_s: float = Field(10.0, ge=0, description="0 disables GGA upload")
+    socket_timeout_s: float = Field(10.0, gt=0)
+    backoff_min_s: float = Field(1.0, gt=0)
+    backoff_max_s: float = Field(30.0, gt=0)
+    data_timeout_s: float = Field(5.0, gt=0)
+
+
+# ---------------------------------------------------------------- simulator (SIM.md)
+
+
+class SimPlant(_Section):
+    rate_hz: float = Field(200.0, ge=100)
+    latency_s: float = 0.040
+    tau_v_s: float = 0.20
+    tau_w_s: float = 0.12
+    accel_max_mps2: float = 1.0
+    alpha_max_radps2: float = 2.0
+    yaw_slip: float = 0.08
+    lateral_drift_s: float = 0.02
+    heading_disturbance_sd_degps: float = 0.2
+    heading_disturbance_tau_s: float = 5.0
+
+
+class SimSensors(_Section):
+    gnss_white_sd_m: float = 0.005
+    gnss_gm_sd_m: float = 0.004
+    gnss_gm_tau_s: float = 60.0
+    gnss_latency_s: float = 0.030
+    float_sd_m: float = 0.15
+    imu_yaw_sd_deg: float = 0.25
+    imu_bias_rw_deg_per_sqrt_min: float = 0.3
+    dual_heading_sd_deg: float = 0.10
+    dual_pitch_sd_deg: float = 0.2
+
+
+class Sim(_Section):
+    plant: SimPlant = SimPlant()
+    sensors: SimSensors = SimSensors()
+    start_lat_deg: float = 42.877020000
+    start_lon_deg: float = -77.031150000
+    start_yaw_rad: float = math.pi / 2
+    seed: int = 0
+
+
+# ---------------------------------------------------------------- server
+
+
+class Server(_Section):
+    host: str = "127.0.0.1"
+    port: int = Field(8000, gt=0, lt=65536)
+    viewer_port: int = Field(8080, ge=0, lt=65536)
+    db_path: str = "rownav.db"
+    max_upload_bytes: int = Field(5_000_000, gt=0)
+    login_max_failures: int = Field(5, ge=1)
+    login_window_s: float = Field(60.0, gt=0)
+
+
+class Config(_Section):
+    control: Control = Control()
+    localization: Localization = Localization()
+    safety: Safety = Safety()
+    evaluation: Evaluation = Evaluation()
+    receivers: Receivers = Receivers()
+    ntrip: Ntrip = Ntrip()
+    sim: Sim = Sim()
+    server: Server = Server()

@@ -1,0 +1,1 @@
+"""Localization front ends: decoded messages in, one validated ENU state out."""
