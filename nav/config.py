@@ -72,7 +72,9 @@ class PID(_Section):
     k_psi: float = 1.35
     # Anti-windup (documented in nav.controllers.pid): the integral only accumulates while
     # |e_y| is inside this band (conditional integration), and K_i*I is clamped to +-v_perp_max.
-    integral_band_m: float = Field(0.10, gt=0, description="integrate only while |e_y| <= band")
+    # 0.02 m ~ 3 sigma of RTK-fixed noise: the integral charges only once on the line (a 0.10 m
+    # band still winds up in the final approach; see the nav.controllers.pid docstring).
+    integral_band_m: float = Field(0.02, gt=0, description="integrate only while |e_y| <= band")
 
 
 class NMPC(_Section):
@@ -140,6 +142,7 @@ class SingleGnssImu(_Section):
     max_skew_s: float = Field(0.25, gt=0, description="|t_heading - t_position| <= 0.25 s")
     required_quality: int = Field(4, description="GGA quality: RTK fixed")
     max_imu_age_s: float = Field(0.25, gt=0, description="an IMU sample older than this is lost")
+    max_fix_age_s: float = Field(0.25, gt=0, description="rownav: no GGA for this long at evaluation -> no_fix")
 
 
 class DualGnss(_Section):
@@ -158,6 +161,7 @@ class DualGnss(_Section):
     min_heading_sats: int = Field(6, ge=0)
     max_heading_age_s: float = Field(0.3, gt=0)
     max_skew_s: float = Field(0.2, gt=0)
+    max_fix_age_s: float = Field(0.3, gt=0, description="rownav: no GGA for this long at evaluation -> no_fix")
 
 
 class HeadingCheck(_Section):
@@ -286,6 +290,10 @@ class SimPlant(_Section):
     lateral_drift_s: float = 0.02
     heading_disturbance_sd_degps: float = 0.2
     heading_disturbance_tau_s: float = 5.0
+    chassis_v_max_mps: float = Field(2.0, gt=0, description="the chassis' own clamp")
+    chassis_w_max_radps: float = Field(1.5, gt=0, description="the chassis' own clamp")
+    auto_enabled: bool = Field(True, description="operator 'enables auto' (sim: automatic)")
+    rpdo_timeout_s: float = Field(0.3, gt=0, description="AUTO_ACTIVE -> AUTO_READY when commands stop this long")
 
 
 class SimSensors(_Section):
@@ -298,6 +306,28 @@ class SimSensors(_Section):
     imu_bias_rw_deg_per_sqrt_min: float = 0.3
     dual_heading_sd_deg: float = 0.10
     dual_pitch_sd_deg: float = 0.2
+    # Mounting truth of the simulated robot (the front ends' calibration lives in localization.*).
+    imu_mount_yaw_sign: float = Field(1.0, description="psi = sign*psi_imu + offset holds for the sim IMU")
+    imu_mount_offset_deg: float = 90.0
+    dual_alpha_b_deg: float = Field(-90.0, description="ANT1->ANT2 clockwise from forward (ANT2 left)")
+    dual_baseline_m: float = Field(1.18, gt=0)
+    dual_baseline_sd_m: float = Field(0.002, ge=0)
+    imu_latency_s: float = Field(0.010, ge=0)
+    imu_tilt_sd_deg: float = Field(0.05, ge=0)
+    imu_accel_sd_mps2: float = Field(0.02, ge=0)
+    imu_gyro_sd_degps: float = Field(0.05, ge=0)
+    geoid_sep_m: float = Field(-34.0, description="GGA field 11; MSL altitude = h - separation")
+    correction_period_s: float = Field(1.0, gt=0, description="RTCM arrival period seen in the diff age")
+    diff_age_min_s: float = Field(0.4, ge=0)
+    start_gps_week: int = Field(2400, ge=0)
+    start_gps_tow_s: float = Field(302400.0, ge=0, lt=604800, description="GPS time at sim t = 0")
+    gps_utc_leap_s: int = Field(18, ge=0)
+    # Fault magnitudes (nav.sim.faults switches).
+    bad_heading_sd_deg: float = Field(3.0, gt=0, description="heading 'bad': L1_INT, this sigma")
+    wrong_baseline_m: float = Field(1.30, gt=0, description="baseline 'wrong': reported length")
+    imu_yaw_jump_deg: float = 20.0
+    garbage_burst_bytes: int = Field(48, ge=1)
+    garbage_period_s: float = Field(0.5, gt=0)
 
 
 class Sim(_Section):
@@ -306,6 +336,7 @@ class Sim(_Section):
     start_lat_deg: float = 42.877020000
     start_lon_deg: float = -77.031150000
     start_yaw_rad: float = math.pi / 2
+    start_h_m: float = Field(180.0, description="ellipsoidal height of the sim origin")
     seed: int = 0
 
 
@@ -320,6 +351,10 @@ class Server(_Section):
     max_upload_bytes: int = Field(5_000_000, gt=0)
     login_max_failures: int = Field(5, ge=1)
     login_window_s: float = Field(60.0, gt=0)
+    min_segment_m: float = Field(0.001, gt=0, description="consecutive waypoints closer: zero-length segment")
+    db_busy_timeout_s: float = Field(5.0, gt=0, description="SQLite busy timeout")
+    session_cookie_max_age_s: int = Field(30 * 86400, gt=0, description="browser login lifetime")
+    min_token_chars: int = Field(16, ge=1, description="shorter ROWNAV_TOKEN refused off loopback")
 
 
 class Config(_Section):

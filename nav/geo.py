@@ -16,7 +16,9 @@ WGS84 = Geod(ellps="WGS84")
 
 def wrap(angle_rad: float) -> float:
     """Wrap an angle to [-pi, pi): ``((a + pi) mod 2pi) - pi``."""
-    return (angle_rad + math.pi) % TWO_PI - math.pi
+    wrapped = (angle_rad + math.pi) % TWO_PI - math.pi
+    # Just below -pi the float mod rounds up to 2pi and would give +pi; keep the range half-open.
+    return -math.pi if wrapped >= math.pi else wrapped
 
 
 def heading_to_yaw(chi_rad: float) -> float:
@@ -26,7 +28,8 @@ def heading_to_yaw(chi_rad: float) -> float:
 
 def yaw_to_heading(psi_rad: float) -> float:
     """Inverse of :func:`heading_to_yaw`, as a compass heading in [0, 2pi)."""
-    return (math.pi / 2.0 - psi_rad) % TWO_PI
+    chi = (math.pi / 2.0 - psi_rad) % TWO_PI
+    return 0.0 if chi >= TWO_PI else chi  # a tiny negative argument rounds up to 2pi
 
 
 @dataclass(frozen=True, slots=True)
@@ -42,16 +45,21 @@ class Projection:
     One instance per session datum; every waypoint and every fix goes through the same one.
     """
 
-    __slots__ = ("datum", "_fwd", "_inv")
+    __slots__ = ("_datum", "_fwd", "_inv")
 
     def __init__(self, datum: GeoPoint):
-        self.datum = datum
+        self._datum = datum
         crs = (
             f"+proj=tmerc +lat_0={datum.lat_deg!r} +lon_0={datum.lon_deg!r} +k_0=1 "
             "+x_0=0 +y_0=0 +ellps=WGS84 +units=m +no_defs"
         )
         self._fwd = Transformer.from_crs("EPSG:4326", crs, always_xy=True)
         self._inv = Transformer.from_crs(crs, "EPSG:4326", always_xy=True)
+
+    @property
+    def datum(self) -> GeoPoint:
+        """Read-only: the transformers were built for this datum."""
+        return self._datum
 
     def to_enu(self, lat_deg: float, lon_deg: float) -> tuple[float, float]:
         x, y = self._fwd.transform(lon_deg, lat_deg)

@@ -1,0 +1,278 @@
+"""The Feather M4 CAN CircuitPython firmware, on the host: the core (rownav_fw) and code.py
+with stand-ins for canio, usb_cdc, board, digitalio and supervisor in sys.modules."""
+
+from __future__ import annotations
+
+import importlib.util
+import struct
+import sys
+import types
+from pathlib import Path
+
+import pytest
+
+import drivers.firmware.rownav_fw as fw
+from drivers.feather import decode_feedback, encode_command
+from nav.config import Config
+
+FW_DIR = Path(fw.__file__).parent
+
+
+# ---------------------------------------------------------------- core
+
+
+def test_constants_mirror_the_host_config():
+    b = Config().safety.bridge
+    assert fw.V_CLAMP_MPS == b.v_clamp_mps and fw.W_CLAMP_RADPS == b.w_clamp_radps
+    assert fw.WATCHDOG_MS == round(b.firmware_watchdog_s * 1000)
+    assert fw.CAN_PERIOD_MS == round(1000 / b.can_rate_hz)
+    assert (fw.RPDO1_ID, fw.TPDO1_ID) == (0x20E, 0x18E)
+
+
+def test_rpdo1_payloads_from_notes():
+    # notes §11.7.4 (derived): 8-byte layout, trunc toward zero
+    assert fw.pack_rpdo1(0.5, 0.1) == bytes.fromhex("05F4016400000000")
+    assert fw.pack_rpdo1(-0.25, -0.65) == bytes.fromhex("0506FF76FD000000")
+    assert fw.pack_rpdo1(1.0, 0.6999)[:5] == bytes.fromhex("05E803BB02")  # 699, not 700
+    # int16 clamp: 40 m/s would be 40000 mm/s
+    assert struct.unpack("<BhhBBx", fw.pack_rpdo1(40.0, -40.0))[1:3] == (32767, -32768)
+    assert len(fw.pack_rpdo1(0.0, 0.0)) == 8
+
+
+def test_tpdo1_decode_both_layouts():
+    assert fw.unpack_tpdo1(bytes.fromhex("05F4016400000000")) == (5, 0.5, 0.1)
+    assert fw.unpack_tpdo1(bytes.fromhex("0106FF76FD")) == (1, -0.25, -0.65)
+    with pytest.raises(ValueError):
+        fw.unpack_tpdo1(b"\x05\x00")
+
+
+def frames_v_w(frames):
+    out = []
+    for can_id, data in frames:
+        assert can_id == 0x20E and data[0] == 5
+        _, v, w, _, _ = struct.unpack("<BhhBBx", data)
+        out.append((v, w))
+    return out
+
+
+def test_zero_until_first_valid_command_then_command_at_20hz():
+    f = fw.Firmware(0)
+    frames = []
+    for t in range(0, 200, 10):
+        frames += f.update(t)[0]
+    assert frames_v_w(frames) == [(0, 0)] * 4  # t = 0, 50, 100, 150: zeros, 20 Hz
+    lines = f.feed_serial(encode_command(0.5, 0.1), 200)
+    assert lines == ["log,serial command restored"]
+    frames = []
+    for t in range(200, 400, 10):
+        frames += f.update(t)[0]
+    assert frames_v_w(frames) == [(500, 100)] * 4
+
+
+def test_never_half_a_command():
+    f = fw.Firmware(0)
+    f.feed_serial(b"0.5,0.1\n", 0)
+    assert (f.v_mps, f.w_radps, f.last_valid_ms) == (0.5, 0.1, 0)
+    # notes §8.4 HAZARD: "0.5,abc" used to set speed anyway. Here nothing changes.
+    for bad in [b"0.9,abc\n", b"0.9\n", b"0.9,0.1,0\n", b"nan,0.2\n", b"0.9,inf\n", b"abc,0.2\n"]:
+        out = f.feed_serial(bad, 100)
+        assert len(out) == 1 and out[0].startswith("err,bad command")
+        assert (f.v_mps, f.w_radps, f.last_valid_ms) == (0.5, 0.1, 0)
+    assert f.lines_bad == 6
+    f.feed_serial(b" 0.25,-0.2 \r\n", 200)  # CR and spaces stripped
+    assert (f.v_mps, f.w_radps) == (0.25, -0.2)
+
+
+def test_clamps():
+    f = fw.Firmware(0)
+    f.feed_serial(b"5.0,-3.0\n", 0)
+    assert (f.v_mps, f.w_radps) == (2.0, -1.5)
+
+
+def test_split_lines_and_buffer_guard():
+    f = fw.Firmware(0)
+    f.feed_serial(b"0.3", 0)
+    assert f.last_valid_ms is None
+    f.feed_serial(b"0,0.1\n0.4,", 10)
+    assert (f.v_mps, f.w_radps) == (0.3, 0.1)
+    f.feed_serial(b"0.2\n", 20)
+    assert (f.v_mps, f.w_radps) == (0.4, 0.2)
+    # An overlong line is discarded whole; its tail "2.5,0.1" must not become a command.
+    out = f.feed_serial(b"1" * 130 + b"2.5,0.1\n", 30)
+    assert out == ["err,line longer than 128 characters discarded"]
+    assert (f.v_mps, f.w_radps, f.last_valid_ms) == (0.4, 0.2, 20)
+    f.feed_serial(b"0.1,0.0\n", 40)  # and the next line is read normally
+    assert (f.v_mps, f.w_radps) == (0.1, 0.0)
+    out = f.feed_serial(b"1" * 128 + b"\n", 50)  # exactly 128 characters: no overflow (one field: bad)
+    assert f.overflows == 1 and out[0].startswith("err,bad command")
+
+
+def test_watchdog_0p75():
+    f = fw.Firmware(0)
+    f.feed_serial(b"0.5,0.1\n", 1000)
+    assert frames_v_w(f.update(1000)[0]) == [(500, 100)]
+    f.update(1750)
+    assert (f.v_mps, f.w_radps) == (0.5, 0.1)  # 750 ms old: not yet
+    frames, lines = f.update(1751)
+    assert (f.v_mps, f.w_radps) == (0.0, 0.0)
+    assert lines == ["log,serial command watchdog triggered; sending stop"]
+    assert f.update(1800)[1] == []  # said once
+    frames = []
+    for t in range(1760, 2100, 10):
+        frames += f.update(t)[0]
+    assert frames and all(vw == (0, 0) for vw in frames_v_w(frames))  # zeros keep going out
+
+
+def test_tpdo1_feedback_and_not_auto_active_zeroes_command():
+    f = fw.Firmware(0)
+    f.feed_serial(b"0.5,0.1\n", 0)
+    lines = f.on_can(0x18E, bytes.fromhex("05E2016400000000"), 10)  # AUTO_ACTIVE, 0.482, 0.100
+    assert lines == ["fb,AUTO_ACTIVE,0.482,0.100"]
+    fb = decode_feedback(lines[0], 0.0)
+    assert (fb.chassis_state, fb.v_mps, fb.w_radps) == ("AUTO_ACTIVE", 0.482, 0.1)
+    assert (f.v_mps, f.w_radps) == (0.5, 0.1)
+    assert f.on_can(0x18E, bytes.fromhex("0100000000000000"), 20) == ["fb,MANUAL_READY,0.000,0.000"]
+    assert (f.v_mps, f.w_radps) == (0.0, 0.0)
+    f.feed_serial(b"0.3,0.0\n", 30)  # the next valid line sets it again
+    assert f.v_mps == 0.3
+    assert f.on_can(0x123, b"\x00" * 8, 40) == []
+    assert f.on_can(0x18E, b"\x05", 50)[0].startswith("err,")
+
+
+# ---------------------------------------------------------------- code.py with stand-ins
+
+
+class FakeConsole:
+    def __init__(self):
+        self.rx = bytearray()
+        self.tx = bytearray()
+        self.write_timeout = None
+        self.timeout = None
+
+    @property
+    def in_waiting(self):
+        return len(self.rx)
+
+    def read(self, n):
+        data, self.rx[:] = bytes(self.rx[:n]), self.rx[n:]
+        return data
+
+    def write(self, data):
+        self.tx += data
+        return len(data)
+
+
+class FakeCAN:
+    def __init__(self, rx, tx, baudrate, auto_restart=False):
+        self.baudrate = baudrate
+        self.sent = []
+        self.inbox = []
+        FakeCAN.last = self
+
+    def listen(self, matches=None, timeout=0):
+        self.matches = matches
+        can = self
+
+        class Listener:
+            def receive(self):
+                return can.inbox.pop(0) if can.inbox else None
+
+        return Listener()
+
+    def send(self, message):
+        self.sent.append((message.id, bytes(message.data)))
+
+
+def install_standins(monkeypatch):
+    canio = types.ModuleType("canio")
+
+    class Message:
+        def __init__(self, id, data, extended=False):
+            self.id, self.data = id, data
+
+    class Match:
+        def __init__(self, id, mask=None, extended=False):
+            self.id = id
+
+    canio.CAN, canio.Message, canio.Match = FakeCAN, Message, Match
+    board = types.ModuleType("board")
+    board.CAN_RX, board.CAN_TX, board.CAN_STANDBY, board.BOOST_ENABLE = "RX", "TX", "STBY", "BOOST"
+    digitalio = types.ModuleType("digitalio")
+    pins = {}
+
+    class DigitalInOut:
+        def __init__(self, pin):
+            self.pin = pin
+
+        def switch_to_output(self, value=False):
+            pins[self.pin] = value
+
+    digitalio.DigitalInOut = DigitalInOut
+    usb_cdc = types.ModuleType("usb_cdc")
+    usb_cdc.console, usb_cdc.data = FakeConsole(), None
+    supervisor = types.ModuleType("supervisor")
+    supervisor.runtime = types.SimpleNamespace(autoreload=True)
+    for mod in (canio, board, digitalio, usb_cdc, supervisor):
+        monkeypatch.setitem(sys.modules, mod.__name__, mod)
+    monkeypatch.setitem(sys.modules, "rownav_fw", fw)  # flat import, as on the CIRCUITPY drive
+    return usb_cdc.console, supervisor, pins
+
+
+def load_code_py():
+    spec = importlib.util.spec_from_file_location("rownav_code_py", FW_DIR / "code.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)  # __name__ != "__main__": main() is not started
+    return mod
+
+
+def test_code_py_end_to_end_with_standins(monkeypatch):
+    console, supervisor, pins = install_standins(monkeypatch)
+    code = load_code_py()
+    t = {"ms": 0}
+    ticks = iter(range(0, 10_000, 10))
+
+    def clock():
+        t["ms"] = next(ticks)
+        return t["ms"]
+
+    # 1) no command yet: 20 Hz zeros
+    code.main(clock_ms=clock, iterations=21)  # t = 0 .. 200 ms
+    can = FakeCAN.last
+    assert can.baudrate == 250000 and can.matches[0].id == 0x18E
+    assert pins == {"STBY": False, "BOOST": True}
+    assert supervisor.runtime.autoreload is False and console.write_timeout == 0
+    assert [i for i, _ in can.sent] == [0x20E] * 5  # 0, 50, 100, 150, 200
+    assert all(d == bytes.fromhex("0500000000000000") for _, d in can.sent)
+    assert b"log,rownav feather firmware ready\r\n" in console.tx
+
+
+def test_code_py_commands_feedback_and_watchdog(monkeypatch):
+    console, _, _ = install_standins(monkeypatch)
+    code = load_code_py()
+    now = {"ms": 0}
+    script = {}  # ms -> action
+
+    def clock():
+        now["ms"] += 10
+        action = script.get(now["ms"])
+        if action:
+            action()
+        return now["ms"]
+
+    script[100] = lambda: console.rx.extend(b"0.5,0.1\n")
+    msg_cls = sys.modules["canio"].Message
+    script[300] = lambda: FakeCAN.last.inbox.append(msg_cls(0x18E, bytes.fromhex("05E2016400000000")))
+    code.main(clock_ms=clock, iterations=120)  # 10 .. 1200 ms
+    sent = FakeCAN.last.sent
+    vw = [struct.unpack("<BhhBBx", d)[1:3] for _, d in sent]
+    # frames at 50 ms steps starting at 10 ms: zeros until the command at 100 ms ...
+    assert vw[:2] == [(0, 0), (0, 0)]
+    assert (500, 100) in vw
+    # ... and zeros again once the command is older than 750 ms (after 850 ms)
+    assert vw[-1] == (0, 0)
+    first_cmd = vw.index((500, 100))
+    last_cmd = len(vw) - 1 - vw[::-1].index((500, 100))
+    assert all(x == (500, 100) for x in vw[first_cmd:last_cmd + 1])
+    tx = console.tx.decode()
+    assert "fb,AUTO_ACTIVE,0.482,0.100\r\n" in tx
+    assert "log,serial command watchdog triggered; sending stop\r\n" in tx

@@ -1,0 +1,207 @@
+// Drawing: an equal-aspect planar plot on a <canvas> (mission previews, the live map, the
+// trajectory over the path) and the e_y-along-the-route chart (uPlot, vendored, no CDN).
+//
+// Every layer carries a line style as well as a colour and appears in the legend as text, so
+// nothing is told by colour alone.
+
+import { localEN } from "./geom.js";
+
+/** Segment classes of eq. (hybrid), each with a colour *and* a dash pattern. */
+export const CLASS_STYLE = {
+  pid: { color: "#1f5fbf", width: 4, dash: [], label: "PID segment (long row)" },
+  pp: { color: "#1b7f3a", width: 4, dash: [10, 6], label: "PP segment (medium)" },
+  nmpc: { color: "#b34700", width: 4, dash: [2, 5], label: "NMPC segment (short / turn)" },
+  other: { color: "#555555", width: 3, dash: [6, 3], label: "segment" },
+};
+
+function fitCanvas(canvas, heightPx) {
+  const dpr = window.devicePixelRatio || 1;
+  const cssW = Math.max(200, Math.floor(canvas.clientWidth || canvas.parentElement.clientWidth || 320));
+  const cssH = heightPx || Math.floor(canvas.clientHeight) || 240;
+  canvas.width = Math.round(cssW * dpr);
+  canvas.height = Math.round(cssH * dpr);
+  const ctx = canvas.getContext("2d");
+  ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
+  return { ctx, w: cssW, h: cssH };
+}
+
+function niceStep(span) {
+  const raw = span / 4;
+  const p = 10 ** Math.floor(Math.log10(raw || 1));
+  for (const m of [1, 2, 5, 10]) if (m * p >= raw) return m * p;
+  return 10 * p;
+}
+
+/**
+ * Draw polylines and markers in metres (x east, y north) with equal scale on both axes.
+ * layers: [{points: [[x, y], ...], color, width, dash, label}]
+ * markers: [{x, y, psi?, label, color, shape: "dot"|"robot"|"start"|"end"}]
+ */
+export function drawPlanar(canvas, layers, markers = [], { emptyText = "nothing to draw", height } = {}) {
+  const { ctx, w, h } = fitCanvas(canvas, height);
+  ctx.clearRect(0, 0, w, h);
+  ctx.fillStyle = "#ffffff";
+  ctx.fillRect(0, 0, w, h);
+  const pts = [];
+  for (const l of layers) for (const p of l.points) if (Number.isFinite(p[0]) && Number.isFinite(p[1])) pts.push(p);
+  for (const m of markers) if (Number.isFinite(m.x) && Number.isFinite(m.y)) pts.push([m.x, m.y]);
+  if (!pts.length) {
+    ctx.fillStyle = "#444";
+    ctx.font = "15px system-ui, sans-serif";
+    ctx.textAlign = "center";
+    ctx.fillText(emptyText, w / 2, h / 2);
+    return;
+  }
+  let [minX, minY, maxX, maxY] = [Infinity, Infinity, -Infinity, -Infinity];
+  for (const [x, y] of pts) {
+    minX = Math.min(minX, x); maxX = Math.max(maxX, x);
+    minY = Math.min(minY, y); maxY = Math.max(maxY, y);
+  }
+  // equal metres per pixel on both axes; at least 2 m across so a single point is not a blow-up
+  const pad = 18;
+  const scale = Math.min((w - 2 * pad) / Math.max(maxX - minX, 2), (h - 2 * pad) / Math.max(maxY - minY, 2));
+  const cx = (minX + maxX) / 2;
+  const cy = (minY + maxY) / 2;
+  const X = (x) => w / 2 + (x - cx) * scale;
+  const Y = (y) => h / 2 - (y - cy) * scale;
+
+  // grid + scale bar (metres) so distances can be read off a phone screen
+  const step = niceStep(Math.max((w - 2 * pad) / scale, (h - 2 * pad) / scale));
+  ctx.strokeStyle = "#e6e6e6";
+  ctx.lineWidth = 1;
+  ctx.setLineDash([]);
+  const x0 = Math.floor((cx - w / 2 / scale) / step) * step;
+  for (let x = x0; X(x) < w; x += step) { ctx.beginPath(); ctx.moveTo(X(x), 0); ctx.lineTo(X(x), h); ctx.stroke(); }
+  const y0 = Math.floor((cy - h / 2 / scale) / step) * step;
+  for (let y = y0; Y(y) > 0; y += step) { ctx.beginPath(); ctx.moveTo(0, Y(y)); ctx.lineTo(w, Y(y)); ctx.stroke(); }
+  ctx.strokeStyle = "#222";
+  ctx.lineWidth = 2;
+  ctx.beginPath(); ctx.moveTo(pad, h - 10); ctx.lineTo(pad + step * scale, h - 10); ctx.stroke();
+  ctx.fillStyle = "#222";
+  ctx.font = "12px system-ui, sans-serif";
+  ctx.textAlign = "left";
+  ctx.fillText(`${step} m`, pad + step * scale + 6, h - 6);
+  ctx.textAlign = "right";
+  ctx.fillText("N ↑", w - 6, 14);
+
+  for (const l of layers) {
+    if (l.points.length < 1) continue;
+    ctx.strokeStyle = l.color;
+    ctx.lineWidth = l.width || 2;
+    ctx.setLineDash(l.dash || []);
+    ctx.lineJoin = "round";
+    ctx.lineCap = "round";
+    ctx.beginPath();
+    l.points.forEach(([x, y], i) => (i ? ctx.lineTo(X(x), Y(y)) : ctx.moveTo(X(x), Y(y))));
+    ctx.stroke();
+  }
+  ctx.setLineDash([]);
+  for (const m of markers) drawMarker(ctx, X(m.x), Y(m.y), m);
+}
+
+function drawMarker(ctx, px, py, m) {
+  ctx.fillStyle = m.color || "#111";
+  ctx.strokeStyle = "#fff";
+  ctx.lineWidth = 2;
+  if (m.shape === "robot" && Number.isFinite(m.psi)) {
+    // triangle pointing along psi (ENU yaw: screen y is flipped)
+    const r = 11;
+    const a = -m.psi;
+    ctx.beginPath();
+    ctx.moveTo(px + r * Math.cos(a), py + r * Math.sin(a));
+    ctx.lineTo(px + r * 0.7 * Math.cos(a + 2.5), py + r * 0.7 * Math.sin(a + 2.5));
+    ctx.lineTo(px + r * 0.7 * Math.cos(a - 2.5), py + r * 0.7 * Math.sin(a - 2.5));
+    ctx.closePath();
+    ctx.fill(); ctx.stroke();
+  } else if (m.shape === "end") {
+    ctx.fillRect(px - 6, py - 6, 12, 12);
+    ctx.strokeRect(px - 6, py - 6, 12, 12);
+  } else {
+    ctx.beginPath();
+    ctx.arc(px, py, m.shape === "start" ? 7 : 4, 0, 2 * Math.PI);
+    ctx.fill(); ctx.stroke();
+  }
+  if (m.label) {
+    ctx.fillStyle = "#111";
+    ctx.font = "bold 12px system-ui, sans-serif";
+    ctx.textAlign = "left";
+    ctx.fillText(m.label, px + 9, py - 8);
+  }
+}
+
+/** Legend as real text next to a plot: [{label, color, dash}] -> <ul> with drawn swatches. */
+export function legend(listEl, items) {
+  listEl.replaceChildren(...items.map((it) => {
+    const li = document.createElement("li");
+    const sw = document.createElement("canvas");
+    sw.width = 36; sw.height = 12; sw.className = "swatch"; sw.setAttribute("aria-hidden", "true");
+    const c = sw.getContext("2d");
+    c.strokeStyle = it.color; c.lineWidth = 3; c.setLineDash(it.dash || []);
+    c.beginPath(); c.moveTo(2, 6); c.lineTo(34, 6); c.stroke();
+    li.append(sw, document.createTextNode(" " + it.label));
+    return li;
+  }));
+}
+
+/**
+ * A mission in local metres about its first waypoint, one layer per segment styled by class.
+ * Returns {layers, markers, toLocal} so callers can add the robot in the same frame.
+ */
+export function missionLayers(waypoints, segments = []) {
+  if (!waypoints || !waypoints.length) return { layers: [], markers: [], toLocal: null };
+  const { lat: lat0, lon: lon0 } = waypoints[0];
+  const toLocal = (lat, lon) => localEN(lat0, lon0, lat, lon);
+  const pts = waypoints.map((p) => toLocal(p.lat, p.lon));
+  const layers = [];
+  for (let i = 0; i + 1 < pts.length; i++) {
+    const cls = segments[i] && CLASS_STYLE[segments[i].class] ? segments[i].class : "other";
+    layers.push({ ...CLASS_STYLE[cls], points: [pts[i], pts[i + 1]], cls });
+  }
+  const markers = [{ x: pts[0][0], y: pts[0][1], shape: "start", color: "#1b7f3a", label: "start" }];
+  if (pts.length > 1) {
+    const e = pts[pts.length - 1];
+    markers.push({ x: e[0], y: e[1], shape: "end", color: "#b00020", label: "end" });
+  }
+  if (pts.length === 1) layers.push({ ...CLASS_STYLE.other, points: [pts[0]] });
+  return { layers, markers, toLocal };
+}
+
+/** Legend entries for the classes present in a mission. */
+export function classLegend(segments = []) {
+  const seen = new Set(segments.map((s) => (CLASS_STYLE[s.class] ? s.class : "other")));
+  return ["pid", "pp", "nmpc", "other"].filter((c) => seen.has(c)).map((c) => CLASS_STYLE[c]);
+}
+
+/** e_y (cm) along the route (m) with uPlot; replaces any chart already in `el`. */
+export function eyChart(el, along, eY) {
+  if (el._uplot) { el._uplot.destroy(); el._uplot = null; }
+  el.replaceChildren();
+  if (typeof window.uPlot !== "function") {
+    el.textContent = "Chart library missing (web/vendor/uPlot.iife.min.js).";
+    return null;
+  }
+  // sort by arc length: pauses and in-place turns repeat an along value
+  const idx = along.map((_, i) => i).filter((i) => Number.isFinite(along[i]) && Number.isFinite(eY[i]));
+  idx.sort((a, b) => along[a] - along[b]);
+  const xs = idx.map((i) => along[i]);
+  const ys = idx.map((i) => eY[i] * 100);
+  if (!xs.length) { el.textContent = "No samples."; return null; }
+  const width = Math.max(260, el.clientWidth || 320);
+  const opts = {
+    width,
+    height: 220,
+    legend: { show: true },
+    cursor: { drag: { x: true, y: false } },
+    scales: { x: { time: false } },
+    axes: [
+      { label: "along the route (m)", size: 40 },
+      { label: "e_y (cm, + left)", size: 56 },
+    ],
+    series: [
+      { label: "along (m)" },
+      { label: "e_y (cm)", stroke: "#1f5fbf", width: 1.5, value: (u, v) => (v == null ? "—" : v.toFixed(1)) },
+    ],
+  };
+  el._uplot = new window.uPlot(opts, [xs, ys], el);
+  return el._uplot;
+}

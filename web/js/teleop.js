@@ -1,0 +1,203 @@
+// Teleoperation with a dead-man: an on-screen hold-to-drive pad and WASD / arrow keys.
+//
+// While something is held the page sends {"v","w"} on WS /api/ws/teleop every 100 ms (the
+// contract asks >= 5 Hz; the keyboard source times out after 0.5 s). On release, blur, a hidden
+// page, pointercancel, leaving the tab or a dropped link it sends one zero and stops sending, so
+// the mux's timeout is a second line of defence, not the first. A link that drops mid-drive is
+// not silently re-used: the operator must release and press again.
+
+import { wsUrl } from "./api.js";
+import { $ } from "./ui.js";
+import { moveBlocker } from "./status.js";
+
+const SEND_PERIOD_MS = 100;      // 10 Hz while held
+const IDLE_CLOSE_MS = 5000;      // give the lease back this long after the last release
+const DEADZONE = 0.12;           // fraction of the pad radius that means "nothing"
+const W_PER_V = 1.0;             // turn-rate scale: omega_max = this * speed setting (rad/s per m/s)
+const W_MIN_RADPS = 0.3;         // ... but at least this, so slow driving can still turn
+const LEASE_CLOSE_CODE = 4409;
+const KEYS = {
+  w: "fwd", arrowup: "fwd", s: "back", arrowdown: "back",
+  a: "left", arrowleft: "left", d: "right", arrowright: "right",
+};
+
+export function initTeleop(ctx) {
+  const pad = $("#teleop-pad");
+  const knob = $("#teleop-knob");
+  const speed = $("#teleop-speed");
+  let ws = null;
+  let sendTimer = null;
+  let idleTimer = null;
+  let pointer = null;            // {id, nx, ny} in [-1, 1], screen axes
+  const keys = new Set();
+  let cmd = { v: 0, w: 0 };
+  let link = "closed";
+
+  const vMax = () => Number(speed.value);
+  const wMax = () => Math.max(W_MIN_RADPS, W_PER_V * vMax());
+  const blocked = () => moveBlocker(ctx, { needLocalization: false });
+  const teleopVisible = () => location.hash === "#teleop" && !$("#app").hidden;
+
+  function compute() {
+    if (pointer) {
+      const r = Math.hypot(pointer.nx, pointer.ny);
+      if (r < DEADZONE) return { v: 0, w: 0 };
+      return { v: round(-pointer.ny * vMax()), w: round(-pointer.nx * wMax()) };
+    }
+    const f = (k) => (keys.has(k) ? 1 : 0);
+    return { v: round((f("fwd") - f("back")) * vMax()), w: round((f("left") - f("right")) * wMax()) };
+  }
+  const round = (x) => Math.round(x * 1000) / 1000 + 0; // +0 turns -0 into 0
+  const holding = () => Boolean(pointer) || keys.size > 0;
+
+  function send(c) {
+    if (ws && ws.readyState === WebSocket.OPEN) ws.send(JSON.stringify({ v: c.v, w: c.w }));
+  }
+
+  function ensureSocket() {
+    if (ws && (ws.readyState === WebSocket.OPEN || ws.readyState === WebSocket.CONNECTING)) return;
+    const sock = new WebSocket(wsUrl("/api/ws/teleop"));
+    ws = sock;
+    link = "connecting";
+    sock.onopen = () => { if (ws === sock) { link = "open"; if (holding()) send(cmd); render(); } };
+    sock.onmessage = (ev) => {
+      let msg;
+      try { msg = JSON.parse(ev.data); } catch { return; }
+      if (msg && msg.error) refuse(String(msg.error));
+    };
+    sock.onclose = (ev) => {
+      if (ws !== sock) return;
+      ws = null;
+      link = "closed";
+      if (ev.code === LEASE_CLOSE_CODE) refuse(ev.reason || "lease held by another operator");
+      else if (ev.code === 1008 || ev.code === 4401 || ev.code === 4403) refuse("not authorised to drive (log in as an operator)");
+      else if (holding()) note("Teleop link closed while driving: stopped. Release and press again.");
+      drop();
+    };
+    sock.onerror = () => {};
+  }
+
+  function refuse(message) {
+    const box = $("#teleop-refused");
+    box.textContent = `Teleop refused: ${message}. Someone else holds the drive lease; the robot will not take your commands until they release it.`;
+    box.hidden = false;
+    drop();
+    if (ws) { const s = ws; ws = null; link = "closed"; try { s.close(); } catch { /* gone */ } }
+  }
+  const note = (t) => { $("#teleop-note").textContent = t; };
+
+  function begin() {
+    $("#teleop-refused").hidden = true;
+    note("");
+    clearTimeout(idleTimer);
+    ensureSocket();
+    cmd = compute();
+    send(cmd);
+    if (!sendTimer) sendTimer = setInterval(() => { cmd = compute(); send(cmd); render(); }, SEND_PERIOD_MS);
+    render();
+  }
+
+  /** Dead-man release: one zero, stop sending, give the lease back later. */
+  function release() {
+    if (sendTimer) { clearInterval(sendTimer); sendTimer = null; }
+    cmd = { v: 0, w: 0 };
+    send(cmd);
+    clearTimeout(idleTimer);
+    idleTimer = setTimeout(() => { if (!holding() && ws) { const s = ws; ws = null; link = "closed"; s.close(1000, "idle"); render(); } }, IDLE_CLOSE_MS);
+    render();
+  }
+
+  /** Forget every held input (used by all the dead-man paths). */
+  function drop() {
+    const was = holding() || sendTimer;
+    if (pointer) { try { pad.releasePointerCapture(pointer.id); } catch { /* not captured */ } }
+    pointer = null;
+    keys.clear();
+    if (was) release(); else render();
+  }
+
+  // ---- pad
+  const at = (ev) => {
+    const r = pad.getBoundingClientRect();
+    const nx = Math.max(-1, Math.min(1, ((ev.clientX - r.left) / r.width) * 2 - 1));
+    const ny = Math.max(-1, Math.min(1, ((ev.clientY - r.top) / r.height) * 2 - 1));
+    return { nx, ny };
+  };
+  pad.addEventListener("pointerdown", (ev) => {
+    ev.preventDefault();
+    if (blocked() || pointer) return;
+    pointer = { id: ev.pointerId, ...at(ev) };
+    try { pad.setPointerCapture(ev.pointerId); } catch { /* synthetic events */ }
+    begin();
+  });
+  pad.addEventListener("pointermove", (ev) => {
+    if (!pointer || ev.pointerId !== pointer.id) return;
+    Object.assign(pointer, at(ev));
+    cmd = compute();
+    render();
+  });
+  for (const type of ["pointerup", "pointercancel", "lostpointercapture"]) {
+    pad.addEventListener(type, (ev) => { if (pointer && ev.pointerId === pointer.id) { pointer = null; if (!holding()) release(); } });
+  }
+  pad.addEventListener("contextmenu", (ev) => ev.preventDefault()); // long press on phones
+
+  // ---- keys (only while the Drive tab is shown, never while typing in a field)
+  window.addEventListener("keydown", (ev) => {
+    if (!teleopVisible() || /^(INPUT|SELECT|TEXTAREA)$/.test(ev.target.tagName)) return;
+    if (ev.key === " ") { ev.preventDefault(); drop(); return; } // space: stop at once
+    const k = KEYS[(ev.key || "").toLowerCase()];
+    if (!k) return;
+    ev.preventDefault();
+    if (ev.repeat || keys.has(k) || blocked()) return;
+    keys.add(k);
+    begin();
+  });
+  window.addEventListener("keyup", (ev) => {
+    const k = KEYS[(ev.key || "").toLowerCase()];
+    if (!k || !keys.has(k)) return;
+    keys.delete(k);
+    if (!holding()) release();
+  });
+
+  // ---- every other way a hand can leave the controls
+  window.addEventListener("blur", drop);
+  window.addEventListener("pagehide", drop);
+  document.addEventListener("visibilitychange", () => { if (document.hidden) drop(); });
+  window.addEventListener("hashchange", () => { if (!teleopVisible()) drop(); });
+  ctx.on("connection", (on) => { if (!on) drop(); render(); });
+  ctx.on("role", render);
+  ctx.on("status", () => { if (holding() && blocked()) drop(); renderStatus(); });
+  speed.addEventListener("input", render);
+
+  function renderStatus() {
+    const src = ctx.status && ctx.status.command ? ctx.status.command.source : null;
+    $("#teleop-winner").textContent = src ? `Command source now: ${src}${src === "keyboard" ? " (you or another operator are driving)" : ""}` : "";
+  }
+
+  function render() {
+    const why = blocked();
+    pad.classList.toggle("disabled", Boolean(why));
+    pad.setAttribute("aria-disabled", why ? "true" : "false");
+    const reason = $("#reason-teleop");
+    reason.textContent = why;
+    reason.hidden = !why;
+    pad.classList.toggle("active", holding());
+    if (pointer) {
+      knob.style.left = `${50 + pointer.nx * 50}%`;
+      knob.style.top = `${50 + pointer.ny * 50}%`;
+    } else {
+      knob.style.left = "50%";
+      knob.style.top = "50%";
+    }
+    $("#teleop-speed-out").textContent = `${vMax().toFixed(1)} m/s · turn ${wMax().toFixed(2)} rad/s`;
+    $("#teleop-readout").textContent = holding()
+      ? `DRIVING · v = ${cmd.v.toFixed(2)} m/s · ω = ${cmd.w.toFixed(2)} rad/s · link ${link}`
+      : `Released: stopped · link ${link}`;
+    $("#teleop-readout").dataset.tone = holding() ? "info" : "";
+    renderStatus();
+  }
+
+  $("#teleop-stop").addEventListener("click", drop);
+  render();
+  return { release: drop };
+}
