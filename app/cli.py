@@ -60,7 +60,7 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="benchmarks that print figures")
     bsub = b.add_subparsers(dest="bench", metavar="{nmpc,loop}")
     bn = bsub.add_parser("nmpc", help="solve NMPC problems from a cases file")
-    bn.add_argument("--cases", help="JSON cases file (default: generated from the vineyard route)")
+    bn.add_argument("--cases", help="JSON cases file (default: the committed tests/data/nmpc_cases.json)")
     bn.add_argument("--json", action="store_true")
     bn.add_argument("--compare-fd", action="store_true", help="also time finite-difference SLSQP")
     bn.add_argument("--config", help="configuration file")

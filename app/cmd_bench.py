@@ -224,7 +224,7 @@ def _bench(cases: list[Case], common: CommonControl, compare_fd: bool) -> dict:
         n_h = c.params.horizon
         row = {
             "u": [[sol.u[2 * j], sol.u[2 * j + 1]] for j in range(n_h)],
-            "cost": sol.cost,
+            "cost": sol.cost if math.isfinite(sol.cost) else None,  # JSON has no NaN
             "solve_ms": ms,
             "status": sol.status,
             "iterations": sol.iterations,
@@ -243,7 +243,9 @@ def _bench(cases: list[Case], common: CommonControl, compare_fd: bool) -> dict:
     }
     if compare_fd:
         fd_ms = [r["fd"]["solve_ms"] for r in rows]
-        ok = [r["cost"] <= r["fd"]["cost"] + COST_MARGIN * abs(r["fd"]["cost"]) for r in rows]
+        ok = [
+            r["cost"] is not None and r["cost"] <= r["fd"]["cost"] + COST_MARGIN * abs(r["fd"]["cost"]) for r in rows
+        ]
         summary["fd"] = {
             "solve_ms": _stats(fd_ms),
             "iterations": _stats([r["fd"]["iterations"] for r in rows]),
@@ -251,7 +253,7 @@ def _bench(cases: list[Case], common: CommonControl, compare_fd: bool) -> dict:
         }
         summary["speedup_median"] = statistics.median(fd_ms) / summary["solve_ms"]["median"]
         summary["cost_ok_fraction"] = sum(ok) / len(ok)
-        summary["cost_lower_fraction"] = sum(r["cost"] < r["fd"]["cost"] for r in rows) / len(rows)
+        summary["cost_lower_fraction"] = sum(r["cost"] is not None and r["cost"] < r["fd"]["cost"] for r in rows) / len(rows)
         summary["cost_margin"] = COST_MARGIN
     return {"cases": rows, "summary": summary}
 

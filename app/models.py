@@ -84,6 +84,9 @@ class Mission(SQLModel, table=True):
     source_name: str | None = Field(default=None, max_length=255, description="uploaded file name")
     file_hash: str = Field(max_length=64, description="sha256 of the uploaded bytes")
     length_m: float
+    # Per target segment, ENU at the first waypoint (app.importers.preview); the hybrid class is
+    # derived on read so a changed configuration applies. Stored: a projection costs ~20 ms.
+    segment_lengths_m: list[float] = Field(default_factory=list, sa_type=JSON)
     # Set instead of deleting when runs refer to the mission (their history keeps its geometry).
     deleted_at: datetime | None = _utc_field(nullable=True)
 

@@ -16,9 +16,10 @@ Other WitMotion types (0x50, 0x54-0x5A, 0x5F) have the same length and are skipp
 
 Resynchronisation (:class:`Hwt905Framer`): a bad checksum, an unknown type or a missing header
 drops **one byte** and rescans. Because an 8-bit checksum passes one random window in 256, a
-frame found while re-scanning bytes that overlap a rejected frame window is only accepted once
-the frame after it is valid too; so a single corrupted byte cannot turn into a false frame
-made of the broken frame's tail and its successor's head.
+frame that starts less than a frame length after a dropped byte (so it may overlap a broken
+frame) is only accepted once the frame after it is valid too; a single corrupted byte therefore
+cannot turn into a false frame made of the broken frame's tail and its successor's head. In
+sync (frame after frame) every valid frame is taken at once.
 """
 
 from __future__ import annotations
@@ -135,7 +136,10 @@ class Hwt905Framer:
         self._skip_len = 0
         self._skip_reason = ""
 
-    def _skip(self, offset: int, reason: str, out: list) -> None:
+    def _drop(self, offset: int, reason: str, out: list) -> None:
+        """Drop one byte: frames starting within a frame length after it need confirmation."""
+        self._synced = False
+        self._barrier = max(self._barrier, offset + FRAME_LEN)
         if self._skip_at is None:
             self._skip_at, self._skip_len, self._skip_reason = offset, 0, reason
         self._skip_len += 1
@@ -147,10 +151,9 @@ class Hwt905Framer:
             out.append(Skipped(self._skip_at, self._skip_len, self._skip_reason))
             self._skip_at = None
 
-    def _reject(self, offset: int, reason: str, out: list) -> None:
-        self._barrier = max(self._barrier, offset + FRAME_LEN)
-        self._synced = False
-        self._skip(offset, reason, out)
+    def _valid_at(self, i: int) -> bool:
+        buf = self._buf
+        return buf[i] == HEADER and buf[i + 1] in KNOWN_TYPES and (sum(buf[i : i + 10]) & 0xFF) == buf[i + 10]
 
     def feed(self, data: bytes) -> list[Frame | Skipped]:
         buf = self._buf
@@ -160,37 +163,28 @@ class Hwt905Framer:
         while pos < n:
             at = self._base + pos
             if buf[pos] != HEADER:
-                reason = f"expected frame header 0x55, got 0x{buf[pos]:02X}"
-                if self._synced:
-                    self._reject(at, reason, out)
-                else:
-                    self._skip(at, reason, out)
+                self._drop(at, f"expected frame header 0x55, got 0x{buf[pos]:02X}", out)
                 pos += 1
                 continue
             if pos + 1 >= n:
                 break
             kind = buf[pos + 1]
             if kind not in KNOWN_TYPES:
-                self._reject(at, f"unknown frame type 0x{kind:02X}", out)
+                self._drop(at, f"unknown frame type 0x{kind:02X}", out)
                 pos += 1
                 continue
             if pos + FRAME_LEN > n:
                 break
             if (sum(buf[pos : pos + 10]) & 0xFF) != buf[pos + 10]:
-                self._reject(at, f"bad checksum in a type 0x{kind:02X} frame", out)
+                self._drop(at, f"bad checksum in a type 0x{kind:02X} frame", out)
                 pos += 1
                 continue
-            if not (self._synced or at >= self._barrier):
-                # found while re-scanning a rejected window: the next frame must confirm it
+            if not self._synced and at < self._barrier:
+                # overlaps bytes just dropped: accept only if the next frame is valid too
                 if pos + 2 * FRAME_LEN > n:
                     break
-                nxt = pos + FRAME_LEN
-                if not (
-                    buf[nxt] == HEADER
-                    and buf[nxt + 1] in KNOWN_TYPES
-                    and (sum(buf[nxt : nxt + 10]) & 0xFF) == buf[nxt + 10]
-                ):
-                    self._skip(at, "frame inside a rejected window not confirmed by the next frame", out)
+                if not self._valid_at(pos + FRAME_LEN):
+                    self._drop(at, "frame after dropped bytes not confirmed by the next frame", out)
                     pos += 1
                     continue
             self._close_skip(out)
@@ -205,7 +199,7 @@ class Hwt905Framer:
         """End of stream: the bytes still waiting (a partial or unconfirmed frame) are skipped."""
         out: list[Frame | Skipped] = []
         for i in range(len(self._buf)):
-            self._skip(self._base + i, "incomplete or unconfirmed frame at end of stream", out)
+            self._drop(self._base + i, "incomplete or unconfirmed frame at end of stream", out)
         self._base += len(self._buf)
         self._buf.clear()
         self._close_skip(out)

@@ -330,9 +330,27 @@ class SimSensors(_Section):
     garbage_period_s: float = Field(0.5, gt=0)
 
 
+class SimRun(_Section):
+    """One ``rownav sim-eval`` run (app.simrun): the seeded start pose and the time limit.
+
+    The robot starts behind the first waypoint (against the first target segment's direction),
+    offset sideways and with a small heading error, so every run has an acquisition manoeuvre
+    as in the paper; the signs of offset and heading error are drawn at random.
+    """
+
+    start_behind_min_m: float = Field(2.0, ge=0)
+    start_behind_max_m: float = Field(3.0, ge=0)
+    start_offset_min_m: float = Field(0.3, ge=0)
+    start_offset_max_m: float = Field(0.5, ge=0)
+    start_heading_min_deg: float = Field(1.0, ge=0)
+    start_heading_max_deg: float = Field(4.0, ge=0)
+    time_limit_margin_s: float = Field(60.0, ge=0, description="limit = route / (min_speed_ratio v_ref) + this")
+
+
 class Sim(_Section):
     plant: SimPlant = SimPlant()
     sensors: SimSensors = SimSensors()
+    run: SimRun = SimRun()
     start_lat_deg: float = 42.877020000
     start_lon_deg: float = -77.031150000
     start_yaw_rad: float = math.pi / 2

@@ -39,6 +39,7 @@ def upgrade() -> None:
         sa.Column('source_name', sa.String(length=255), nullable=True),
         sa.Column('file_hash', sa.String(length=64), nullable=False),
         sa.Column('length_m', sa.Float(), nullable=False),
+        sa.Column('segment_lengths_m', sa.JSON(), nullable=False),
         sa.Column('deleted_at', sa.DateTime(), nullable=True),
         sa.PrimaryKeyConstraint('id', name=op.f('pk_missions')),
         sqlite_autoincrement=True,

@@ -12,7 +12,7 @@ Outcome and fallback (the reference replays a stale plan on every SLSQP "failure
 40-iteration limit, notes §7.8 #14; here a plan is kept on its merits):
 
 * The solver returns the lowest-cost point it evaluated. Every point it evaluates is inside the
-  bounds (clipped by the last ULP), so every one is a feasible plan; J of the returned plan is
+  bounds (clipped against SLSQP's last-ULP overshoot), so every one is a feasible plan; J of the returned plan is
   never above J of the warm start.
 * ``converged`` and ``max_iter`` are normal outcomes: the plan is applied (``fallback`` None).
 * ``deadline`` (solve time over ``deadline_ms``, checked after every evaluation), ``linesearch``
@@ -26,11 +26,14 @@ Outcome and fallback (the reference replays a stale plan on every SLSQP "failure
 Diagnostics every cycle: ``status``, ``iterations``, ``solve_ms``, ``fallback``, ``cost``
 (J of the plan whose first command is applied; None for zero), ``evaluations``.
 
-Speed: scipy's ``minimize`` spends most of a 16-variable solve in its own wrappers; this module
-drives scipy's SLSQP kernel (``scipy.optimize._slsqplib.slsqp``, the reverse-communication
-routine ``_minimize_slsqp`` itself loops over, bounds only, m = 0) directly with the same
-workspace sizes, and evaluates cost and gradient in one pass. If that private kernel is missing
-(another scipy), the same problem goes through the public ``scipy.optimize.minimize``.
+Speed (measured with ``rownav bench nmpc``): through ``scipy.optimize.minimize`` an analytic-
+gradient solve spends about two thirds of its time in scipy's Python wrappers, so this module
+drives scipy's SLSQP kernel (``scipy.optimize._slsqplib.slsqp``, the reverse-communication routine
+``_minimize_slsqp`` loops over) directly: bounds only (m = 0), the same state, workspace sizes and
+protocol. The cost keeps its forward pass and the adjoint sweep runs only when the kernel asks for
+a gradient (the line search asks for more costs than gradients). If the private kernel is missing
+(another scipy), the same problem goes through the public ``minimize`` (a test keeps the two
+paths equal).
 """
 
 from __future__ import annotations

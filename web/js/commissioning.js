@@ -246,6 +246,9 @@ function render(ctx) {
   const s = ctx.status;
   const p = pose(s);
   for (const c of CHECKS) resultLine(ctx, c.name);
+  const sum = commissioningSummary(ctx.commissioning || {});
+  $("#commissioning-summary-top").textContent = sum.text;
+  $("#commissioning-summary-top").dataset.tone = sum.tone;
   document.body.dataset.mode = (s && s.mode) || "";
 
   // yaw_left

@@ -40,7 +40,7 @@ export function initSim(ctx) {
     $("#tab-sim").hidden = !sim;
     const why = !ctx.isOperator ? "Viewer role: only an operator changes the simulation." : !ctx.connected ? "No live connection." : "";
     for (const id of ["#sim-apply-faults", "#sim-clear-faults", "#sim-set-pose"]) gate($(id), $("#reason-sim"), why);
-    if (!sim && location.hash === "#sim") location.hash = "#run";
+    if (ctx.status && !sim && location.hash === "#sim") location.hash = "#run";
   };
   ctx.on("status", render);
   ctx.on("connection", render);

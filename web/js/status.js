@@ -133,7 +133,7 @@ export function eyText(eY) {
   return `${cm >= 0 ? "+" : "−"}${Math.abs(cm).toFixed(1)} cm${side}`;
 }
 
-const SOURCE_TEXT = { single: "IMU (single GNSS)", dual: "dual antenna" };
+const SOURCE_TEXT = { single: "IMU", dual: "dual" }; // heading source: HWT905 IMU (single GNSS) or dual antenna
 
 function setCell(id, text, tone) {
   const el = $(id);
