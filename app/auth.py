@@ -29,7 +29,7 @@ from datetime import timedelta
 from typing import Callable, Literal
 
 from fastapi import HTTPException, Request, WebSocket, WebSocketException, status
-from sqlalchemy import delete, func, select
+from sqlalchemy import func, select
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.models import Token, utcnow
@@ -127,11 +127,6 @@ def lookup(sessions: sessionmaker[Session], token: str) -> Token | None:
             row.last_used = now
             s.commit()
         return row
-
-
-def revoke(sessions: sessionmaker[Session], token_id: int) -> bool:
-    with sessions() as s, s.begin():
-        return bool(s.execute(delete(Token).where(Token.id == token_id)).rowcount)
 
 
 # ---------------------------------------------------------------- rate limit

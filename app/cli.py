@@ -45,6 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--json", action="store_true")
     e.add_argument("--plots", help="directory for the results figure (PNG)")
     e.add_argument("--config", help="configuration file")
+    e.add_argument("--paper", help="the paper's Table 3 as CSV (default: paper-table3.csv next to the route)")
 
     r = sub.add_parser("replay", help="decode a recorded receiver or IMU byte stream")
     r.add_argument("--format", required=True, choices=["nmea", "um982", "hwt905"])

@@ -1,24 +1,72 @@
-"""``rownav serve``: minimal server (grown by the appliance issue)."""
+"""``rownav serve [--config FILE] [--sim] [--sim-rate K] [--host H] [--port P] [--viewer-port V] [--db PATH]``.
+
+Loads the configuration (command-line values override ``server.*``), migrates the database,
+makes sure an operator token exists (printing a generated one once), and runs the app factory
+under uvicorn. The control-loop runtime is attached by :func:`build_runtime` (None until the
+runtime exists); ``--sim``/``--sim-rate``/``--viewer-port`` are kept on ``app.state`` for it.
+"""
 
 from __future__ import annotations
 
-from fastapi import FastAPI
+import os
+import sys
+from typing import Any
 
-from app.version import VERSION
-
-
-def create_app() -> FastAPI:
-    app = FastAPI(title="rownav", version=VERSION)
-
-    @app.get("/api/health")
-    def health() -> dict:
-        return {"status": "ok", "version": VERSION}
-
-    return app
+from app.config import ConfigError, load_config
+from nav.config import Config
 
 
-def run(args) -> int:
+def effective_config(args: Any) -> Config:
+    """The file's configuration with the command line's host/port/viewer-port/db applied."""
+    cfg = load_config(getattr(args, "config", None))
+    overrides = {k: v for k, v in (("host", getattr(args, "host", None)), ("port", getattr(args, "port", None)),
+                                   ("viewer_port", getattr(args, "viewer_port", None)),
+                                   ("db_path", getattr(args, "db", None))) if v is not None}
+    if not overrides:
+        return cfg
+    data = cfg.model_dump()
+    data["server"].update(overrides)
+    try:
+        return Config.model_validate(data)
+    except ValueError as exc:
+        raise ConfigError(f"command line: {exc}") from None
+
+
+def build_runtime(cfg: Config, args: Any) -> Any:
+    """The control-loop runtime for ``app.state.runtime`` (added with the runtime; None for now)."""
+    return None
+
+
+def run(args: Any) -> int:
     import uvicorn
 
-    uvicorn.run(create_app(), host=args.host or "127.0.0.1", port=args.port or 8000, log_level="info")
+    from app.auth import ENV_VAR, AuthSetupError
+    from app.db import DatabaseError, make_engine, session_factory
+    from app.server import create_app, prepare_database
+
+    try:
+        cfg = effective_config(args)
+    except ConfigError as exc:
+        print(f"rownav serve: {exc}", file=sys.stderr)
+        return 2
+    db_path = cfg.server.db_path
+    engine = make_engine(db_path, cfg.server.db_busy_timeout_s)
+    try:
+        token = prepare_database(cfg, db_path, session_factory(engine))
+    except (DatabaseError, AuthSetupError) as exc:
+        print(f"rownav serve: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        engine.dispose()
+    if os.environ.get(ENV_VAR, "").strip():
+        print(f"rownav: operator token: the value of {ENV_VAR}", flush=True)
+    elif token is None:
+        print("rownav: operator token was shown at first start (stored hashed); lost it? start with "
+              f"{ENV_VAR}=<a long secret> to set one", flush=True)
+    app = create_app(cfg, db_path, runtime=build_runtime(cfg, args))
+    app.state.sim = bool(getattr(args, "sim", False))
+    app.state.sim_rate = float(getattr(args, "sim_rate", 1.0) or 1.0)
+    app.state.viewer_port = cfg.server.viewer_port
+    print(f"rownav: http://{cfg.server.host}:{cfg.server.port}  (database {db_path})", flush=True)
+    uvicorn.run(app, host=cfg.server.host, port=cfg.server.port, log_level="info")
     return 0

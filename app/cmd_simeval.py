@@ -45,6 +45,7 @@ CONTROLLER_LABELS = {"pp": "PP", "pid": "PID", "nmpc": "NMPC", "hybrid": "Hybrid
 LOCALIZATION_LABELS = {"single": "Single GNSS+IMU", "dual": "Dual GNSS"}
 PAPER_FILE = "paper-table3.csv"
 _STATS = ("mae", "rmse", "p95", "max")
+SEGMENT_CLASSES = ("pid", "pp", "nmpc")  # eq. (hybrid) classes: L >= 15 m, 3 < L < 15 m, L <= 3 m
 
 
 class SimEvalError(ValueError):
@@ -103,7 +104,7 @@ def task_seed(seed: int, controller: str, localization: str, run_index: int) -> 
     """A 63-bit seed from (seed, controller, localization, run): independent of jobs and order."""
     words = [seed & 0xFFFFFFFF, (seed >> 32) & 0xFFFFFFFF, zlib.crc32(controller.encode()),
              zlib.crc32(localization.encode()), run_index]
-    return int(np.random.SeedSequence(words).generate_state(2, np.uint32).astype(np.uint64) @ np.array([1, 1 << 32], np.uint64)) & ((1 << 63) - 1)
+    return int(np.random.SeedSequence(words).generate_state(1, np.uint64)[0]) >> 1
 
 
 # ---------------------------------------------------------------- workers
@@ -173,11 +174,14 @@ def summarise(controller: str, localization: str, runs: list[RunResult], paper: 
         "true_mae": mean_sd(r.true_mae for r in runs),
         "noise_floor_mae": mean_sd(r.noise_floor_mae for r in runs),
         "overall_max": base["overall_max"],
+        "class_mae": {c: mean_sd(r.class_mae[c] for r in runs) for c in SEGMENT_CLASSES},
+        "tracking_only": {s: mean_sd(r.tracking[s] for r in runs) for s in ("mae", "p95", "max")},
         "evaluated_m": base["evaluated_m"],
         "nmpc_solve_ms": _quantiles(solves),
         "nmpc_solves": int(solves.size),
         "nmpc_deadline_hits": int(sum(r.nmpc_deadline_hits for r in runs)),
         "end_phases": _count(r.final_phase for r in runs),
+        "decode_errors": int(sum(r.decode_errors for r in runs)),
         "sim_s": float(sum(r.sim_s for r in runs)),
         "seeds": [r.seed for r in runs],
     }
@@ -228,6 +232,20 @@ def format_table(doc: dict) -> str:
         lines.append("  ".join(cell.ljust(w) if i < 2 else cell.rjust(w) for i, (cell, w) in enumerate(zip(r, widths))).rstrip())
         if k == 0:
             lines.append("-" * len(lines[0]))
+    lines.append("")
+    lines.append("Where the error is: MAE of the post-acquisition samples by segment class (eq. hybrid), and all three")
+    lines.append("statistics without the in-place alignment turns (phase 'tracking' only):")
+    sub = [["Controller", "Localization", "MAE L>=15 m", "3<L<15 m", "L<=3 m", "tracking MAE", "tracking P95",
+            "tracking max", "decode errors", "end phases"]]
+    for c in doc["conditions"]:
+        sub.append([CONTROLLER_LABELS.get(c["controller"], c["controller"]),
+                    LOCALIZATION_LABELS.get(c["localization"], c["localization"]),
+                    *(_ms(c["class_mae"][k]) for k in SEGMENT_CLASSES),
+                    *(_ms(c["tracking_only"][k]) for k in ("mae", "p95", "max")), str(c["decode_errors"]),
+                    ",".join(f"{k}:{v}" for k, v in sorted(c["end_phases"].items()))])
+    w2 = [max(len(r[i]) for r in sub) for i in range(len(sub[0]))]
+    for k, r in enumerate(sub):
+        lines.append("  ".join(cell.ljust(w) if i < 2 else cell.rjust(w) for i, (cell, w) in enumerate(zip(r, w2))).rstrip())
     runs_total = sum(c["runs"] for c in doc["conditions"])
     ratio = doc["sim_s"] / doc["wall_s"] if doc["wall_s"] > 0 else math.inf
     lines.append("")
@@ -265,6 +283,8 @@ def run(args) -> int:
     except (ConfigError, SimEvalError) as exc:
         print(f"rownav sim-eval: {exc}", file=sys.stderr)
         return 2
+    if args.plots:
+        from app.simeval_plots import draw_results  # matplotlib only when plots are asked for
     tasks = []
     for c in controllers:
         for loc in localizations:
@@ -291,9 +311,8 @@ def run(args) -> int:
         "runs_per_condition": args.runs,
     }
     if args.plots:
-        from app.simeval_plots import draw_results
-
-        files = draw_results(Path(args.plots), by_condition, controllers, localizations)
+        files = draw_results(Path(args.plots), by_condition, controllers, localizations,
+                             corridor_m=cfg.evaluation.acquisition_corridor_m)
         doc["plots"] = [str(f) for f in files]
     if args.json:
         print(json.dumps(doc))

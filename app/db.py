@@ -114,8 +114,11 @@ def migrations_dir() -> Path:
     raise DatabaseError("the migrations directory is missing from this installation")
 
 
-def alembic_config(db_path: str | Path, connection: Any = None):  # -> alembic.config.Config
+def alembic_config(db_path: str | Path, connection: Any = None, script_location: Path | None = None):
     """A programmatic Alembic config (no ini file); pass ``connection`` to reuse one.
+
+    ``script_location`` defaults to :func:`migrations_dir` (tests point it at a copy with an
+    extra revision).
 
     Developers add a revision with
     ``alembic.command.revision(alembic_config("dev.db"), message="...", autogenerate=True)``
@@ -124,7 +127,7 @@ def alembic_config(db_path: str | Path, connection: Any = None):  # -> alembic.c
     from alembic.config import Config as AlembicConfig
 
     cfg = AlembicConfig()
-    cfg.set_main_option("script_location", str(migrations_dir()))
+    cfg.set_main_option("script_location", str(script_location or migrations_dir()))
     cfg.set_main_option("path_separator", "os")
     cfg.set_main_option("sqlalchemy.url", sqlite_url(db_path))
     if connection is not None:
@@ -181,7 +184,8 @@ def _backup(db_path: Path, revision: str) -> Path:
     return dst
 
 
-def upgrade(db_path: str | Path, revision: str = "head", busy_timeout_s: float = DEFAULT_BUSY_TIMEOUT_S) -> UpgradeResult:
+def upgrade(db_path: str | Path, revision: str = "head", busy_timeout_s: float = DEFAULT_BUSY_TIMEOUT_S,
+            script_location: Path | None = None) -> UpgradeResult:
     """Apply Alembic migrations to ``db_path`` (created if missing); idempotent.
 
     Raises :class:`DatabaseError` naming the file when it is not a database, is newer than this
@@ -195,9 +199,9 @@ def upgrade(db_path: str | Path, revision: str = "head", busy_timeout_s: float =
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         before = current_revision(path)
-        script = ScriptDirectory.from_config(alembic_config(path))
+        script = ScriptDirectory.from_config(alembic_config(path, script_location=script_location))
         target = script.get_current_head() if revision == "head" else revision
-        if before is not None and script.get_revision(before) is None:
+        if before is not None and before not in {r.revision for r in script.walk_revisions()}:
             raise DatabaseError(f"{path}: schema revision {before!r} is newer than this software")
         if before == target:
             return UpgradeResult(str(path), before, target, None)
@@ -205,7 +209,7 @@ def upgrade(db_path: str | Path, revision: str = "head", busy_timeout_s: float =
         engine = make_migration_engine(path, busy_timeout_s)
         try:
             with engine.connect() as conn:
-                command.upgrade(alembic_config(path, connection=conn), revision)
+                command.upgrade(alembic_config(path, connection=conn, script_location=script_location), revision)
         finally:
             engine.dispose()
     except DatabaseError:

@@ -9,7 +9,8 @@ port                  device -> host                                   host -> d
 ====================  ==============================================  ===========================
 ``gnss`` (RS3)        ``$GNGGA`` sentences                             ignored
 ``um982``             ``$GNGGA`` (ANT1) + ``#UNIHEADINGA`` per epoch    command lines, answered
-                                                                       ``$command,...,response: OK``
+                                                                       ``$command,...,response: OK``;
+                                                                       RTCM bytes absorbed
 ``imu`` (HWT905)      0x51 / 0x52 / 0x53 frames                        configuration frames (counted)
 ``feather``           the firmware's console: ``fb,<STATE>,<v>,<w>``   ``v,w\\n`` command lines
 ====================  ==============================================  ===========================
@@ -21,8 +22,9 @@ the chassis and turns the chassis' TPDO1 report into the feedback line. A valid 
 also handed to the chassis at once (the plant's 40 ms latency is the whole serial + CAN delay of
 SIM.md, so the wait for the next tick is not added on top).
 
-Faults at this level: ``garbage`` bursts (random bytes from a seeded generator, every
-``garbage_period_s`` before the next chunk of the port) and ``bridge`` drop (command lines and
+Faults at this level: ``garbage`` bursts (``garbage_burst_bytes`` random bytes from a seeded
+generator, every ``garbage_period_s``, inserted at a random offset of the port's next chunk, so a
+burst may corrupt a message, which the decoders' checksums must then reject) and ``bridge`` drop (command lines and
 feedback lost in both directions; the firmware's watchdog then stops the chassis).
 
 One object serves both clocks: ``rownav sim-eval`` calls :meth:`advance_until` on a virtual clock
@@ -147,7 +149,7 @@ class SimBytes:
         self._seq = 0
         self._host_lines: dict[str, bytes] = {}
         self._decoders: dict[str, object] = {}
-        self.stats = {"bytes_out": {}, "bytes_in": {}, "garbage_bursts": 0, "dropped_in": 0, "dropped_out": 0, "imu_config_frames": 0}
+        self.stats = {"bytes_out": {}, "bytes_in": {}, "garbage_bursts": 0, "dropped_in": 0, "dropped_out": 0, "imu_config_frames": 0, "binary_in": 0}
 
     @property
     def t_s(self) -> float:
@@ -211,7 +213,8 @@ class SimBytes:
 
     def _push(self, t_s: float, port: str, data: bytes) -> None:
         if self.faults.active(t_s).garbage_on(port) and t_s >= self._garbage_next_s.get(port, -math.inf):
-            data = self._rng.bytes(self._garbage_bytes) + data
+            cut = int(self._rng.integers(0, len(data) + 1))  # anywhere: a burst can hit a message
+            data = data[:cut] + self._rng.bytes(self._garbage_bytes) + data[cut:]
             self._garbage_next_s[port] = t_s + self._garbage_period_s
             self.stats["garbage_bursts"] += 1
         self._seq += 1
@@ -235,8 +238,15 @@ class SimBytes:
                 self._push(t, "feather", b"".join(x.encode("ascii", "replace") + b"\r\n" for x in lines))
         elif port == "um982":
             for line in self._lines(port, data):
-                text = line.strip().decode("ascii", "replace")
-                if text:
+                # RTCM corrections (binary, from NTRIP) share the port: the command is the printable
+                # ASCII tail of the line; the binary part before it is absorbed.
+                line = line.rstrip(b"\r")
+                i = len(line)
+                while i > 0 and 0x20 <= line[i - 1] < 0x7F:
+                    i -= 1
+                self.stats["binary_in"] += i
+                text = line[i:].strip().decode("ascii")
+                if text[:1].isalpha():
                     self._push(t, "um982", unicore.encode_reply(text))
         elif port == "imu":
             self.stats["imu_config_frames"] += bytes(data).count(b"\xff\xaa")

@@ -148,3 +148,71 @@ def decode_feedback(line: str | bytes, t_s: float) -> FeatherFeedback | None:
         w = _finite_float(parts[1], "w", text)
         return FeatherFeedback(t_s=t_s, chassis_state=STATE_UNKNOWN, v_mps=v, w_radps=w, raw=text)
     return None
+
+
+class FeatherDecoder:
+    """Stream decoder for the Feather's console: ``feed(data, t_s) -> [FeatherFeedback |
+    DecodeErrorRecord]`` like drivers.streams' decoders. Never raises; non-feedback lines are
+    counted in ``ignored``; a line past MAX_LINE_CHARS without LF is dropped as an error."""
+
+    format = "feather"
+
+    def __init__(self) -> None:
+        self._buf = b""
+        self._buf_at = 0
+        self._pos = 0
+        self._discarding = False
+        self.bytes_in = 0
+        self.messages = 0
+        self.errors = 0
+        self.ignored = 0
+
+    def feed(self, data: bytes, t_s: float) -> list:
+        from drivers.streams import DecodeErrorRecord  # the codecs' record type, shared by every decoder
+
+        out: list = []
+        data = bytes(data)
+        self.bytes_in += len(data)
+        begin = 0
+        while begin < len(data):
+            lf = data.find(b"\n", begin)
+            piece = data[begin:] if lf < 0 else data[begin:lf]
+            if not self._discarding:
+                if not self._buf:
+                    self._buf_at = self._pos + begin
+                self._buf += piece
+                if len(self._buf) > MAX_LINE_CHARS:
+                    self.errors += 1
+                    out.append(DecodeErrorRecord(t_s, self._buf_at, f"feather line longer than {MAX_LINE_CHARS} bytes; dropped"))
+                    self._buf, self._discarding = b"", True
+            if lf < 0:
+                break
+            begin = lf + 1
+            if self._discarding:  # the rest of an overlong line ends here
+                self._discarding = False
+                continue
+            line, self._buf = self._buf, b""
+            self._decode_line(line, t_s, out, DecodeErrorRecord)
+        self._pos += len(data)
+        return out
+
+    def _decode_line(self, line: bytes, t_s: float, out: list, record) -> None:
+        try:
+            fb = decode_feedback(line, t_s)
+        except DecodeError as exc:
+            self.errors += 1
+            out.append(record(t_s, self._buf_at, str(exc)))
+            return
+        except Exception as exc:  # never raise out of feed
+            self.errors += 1
+            out.append(record(t_s, self._buf_at, f"internal decoder error: {type(exc).__name__}: {exc}"))
+            return
+        if fb is None:
+            self.ignored += 1
+        else:
+            self.messages += 1
+            out.append(fb)
+
+    def stats(self) -> dict:
+        return {"format": self.format, "bytes_in": self.bytes_in, "messages": self.messages,
+                "errors": self.errors, "ignored": self.ignored}

@@ -213,10 +213,10 @@ class NtripClient:
         self.rejected_bytes_total += self._framer.rejected_bytes - before
         for frame in frames:
             self.frames += 1
-            self.frame_bytes += len(frame)
+            self.frame_bytes += len(frame.raw)
             self.last_frame_t_s = t_s
             try:
-                self._write_rtcm(frame)
+                self._write_rtcm(frame.raw)
             except Exception as exc:  # the writer's failure must not end the stream
                 self.write_errors += 1
                 self.last_error = f"RTCM writer failed: {type(exc).__name__}: {exc}"

@@ -132,22 +132,34 @@ def parse_response_head(buf: bytes, max_header_bytes: int = 16384) -> ResponseHe
             body = body[2:]  # the optional blank line is framing, not data
         return ResponseHead("icy", status, _status_code(status), {}, body)
     if data.startswith((b"HTTP/", b"SOURCETABLE")):
-        end = data.find(b"\r\n\r\n")
+        first = data.find(b"\n")
+        if first < 0:
+            return _need_more(buf, max_header_bytes)
+        status = data[:first].rstrip(b"\r").decode("latin-1")
+        kind = "sourcetable" if data.startswith(b"SOURCETABLE") else "http"
+        code = _status_code(status)
+        if kind == "sourcetable" or code != 200:
+            return ResponseHead(kind, status, code, {}, b"")  # a refusal: the status line says enough
+        end, sep = _head_end(data)
         if end < 0:
             return _need_more(buf, max_header_bytes)
-        lines = data[:end].decode("latin-1").split("\r\n")
         headers: dict[str, str] = {}
-        for line in lines[1:]:
-            name, sep, value = line.partition(":")
-            if sep:
+        for line in data[first + 1:end].decode("latin-1").splitlines():
+            name, colon, value = line.partition(":")
+            if colon:
                 headers[name.strip().lower()] = value.strip()
-        kind = "sourcetable" if data.startswith(b"SOURCETABLE") else "http"
-        return ResponseHead(kind, lines[0], _status_code(lines[0]), headers, data[end + 4:])
+        return ResponseHead(kind, status, code, headers, data[end + len(sep):])
     if any(len(data) < len(p) and p.startswith(data) for p in _TEXT_PREFIXES):
         return _need_more(buf, max_header_bytes)  # a head's first few bytes
     if RTCM3_PREAMBLE in data:
         return ResponseHead("headerless", "(headerless RTCM3 stream)", None, {}, bytes(data))
     return _need_more(buf, max_header_bytes)
+
+
+def _head_end(data: bytes) -> tuple[int, bytes]:
+    """Where the header block ends: CR LF CR LF, or LF LF from lenient casters; (-1, b"") if not yet."""
+    hits = [(i, sep) for sep in (b"\r\n\r\n", b"\n\n") if (i := data.find(sep)) >= 0]
+    return min(hits) if hits else (-1, b"")
 
 
 def _need_more(buf: bytes, max_header_bytes: int) -> None:

@@ -100,13 +100,16 @@ class RtcmFramer:
         self._base += pos
         return out
 
-    def flush(self) -> int:
-        """End of stream: held-back bytes are rejected; returns how many."""
-        left = len(self._buf)
-        self.rejected_bytes += left
-        self._base += left
-        self._buf.clear()
-        return left
+    def flush(self) -> list[RtcmFrame]:
+        """End of stream: frames hidden behind a false preamble's claimed length are still found
+        (drop a byte, rescan); whatever is left is rejected."""
+        out: list[RtcmFrame] = []
+        while self._buf:
+            del self._buf[0]
+            self._base += 1
+            self.rejected_bytes += 1
+            out += self.feed(b"")
+        return out
 
     def stats(self) -> dict:
         return {

@@ -256,6 +256,7 @@ class Receivers(_Section):
     gnss_period_s: float = Field(0.1, gt=0, description="GGA / UNIHEADINGA at 10 Hz")
     imu_rate_hz: int = Field(20, gt=0, description="HWT905 configured output rate")
     configure_on_start: bool = True
+    config_reply_timeout_s: float = Field(1.0, gt=0, description="wait this long for a receiver's command reply")
 
 
 class Ntrip(_Section):
@@ -274,6 +275,7 @@ class Ntrip(_Section):
     backoff_min_s: float = Field(1.0, gt=0)
     backoff_max_s: float = Field(30.0, gt=0)
     data_timeout_s: float = Field(5.0, gt=0)
+    rtcm_queue_max_bytes: int = Field(65536, gt=0, description="corrections waiting for the UM982 port; oldest dropped, counted")
 
 
 # ---------------------------------------------------------------- simulator (SIM.md)

@@ -101,22 +101,40 @@ def run_metrics(
     k = acquisition_index(e, a, seg, v, evaluation)
     if k is None:
         return RunMetrics(None, None, None, None, 0, None, None, 0.0, bool(completed))
-    sel = v & np.isfinite(e)
+    stats = window_stats(e, v, k, evaluation)
+    sel = v & np.isfinite(e) & np.isfinite(a)
     sel[:k] = False
-    abs_e = np.abs(e[sel])
-    last = int(np.flatnonzero(sel & np.isfinite(a))[-1])
+    last = int(np.flatnonzero(sel)[-1])
     t_acq = None if t_s is None else float(np.asarray(t_s, dtype=float)[k])
-    return RunMetrics(
-        mae=float(abs_e.mean()),
-        rmse=float(math.sqrt(float(np.mean(abs_e * abs_e)))),
-        p95=float(np.percentile(abs_e, evaluation.percentile)),
-        max=float(abs_e.max()),
-        n=int(abs_e.size),
-        acquired_index=k,
-        acquired_t=t_acq,
-        evaluated_m=float(a[last] - a[k]),
-        completed=bool(completed),
-    )
+    return RunMetrics(**stats, acquired_index=k, acquired_t=t_acq,
+                      evaluated_m=float(a[last] - a[k]), completed=bool(completed))
+
+
+def window_stats(
+    values_m: Sequence[float] | np.ndarray,
+    valid: Sequence[bool] | np.ndarray,
+    start_index: int,
+    evaluation: Evaluation = Evaluation(),
+) -> dict:
+    """MAE, RMSE, P95, max and n of |values| over the valid, finite samples from ``start_index``.
+
+    The statistic of eq. (evaluation-metrics) on a given sample set K_r: ``run_metrics`` uses it
+    for the recorded e_y; sim-eval can apply it to the ground-truth e_y (``true_mae``) or to the
+    measurement error over the *same* samples by passing the recorded run's ``acquired_index``.
+    """
+    e = np.asarray(values_m, dtype=float)
+    sel = np.asarray(valid, dtype=bool) & np.isfinite(e)
+    sel[:start_index] = False
+    abs_e = np.abs(e[sel])
+    if abs_e.size == 0:
+        return {"mae": None, "rmse": None, "p95": None, "max": None, "n": 0}
+    return {
+        "mae": float(abs_e.mean()),
+        "rmse": float(math.sqrt(float(np.mean(abs_e * abs_e)))),
+        "p95": float(np.percentile(abs_e, evaluation.percentile)),
+        "max": float(abs_e.max()),
+        "n": int(abs_e.size),
+    }
 
 
 def records_metrics(records: Sequence[dict], evaluation: Evaluation = Evaluation()) -> RunMetrics:

@@ -44,6 +44,7 @@ function showTab() {
     btn.setAttribute("aria-selected", String(t === tab));
     btn.classList.toggle("current", t === tab);
   }
+  window.scrollTo(0, 0);
   // canvases drawn while hidden have no size: let modules redraw
   window.dispatchEvent(new Event("resize"));
 }

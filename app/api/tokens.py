@@ -57,8 +57,7 @@ def create_token(body: TokenIn, request: Request, user: OperatorDep) -> TokenCre
 
 @router.delete("/{token_id}", status_code=status.HTTP_204_NO_CONTENT,
                responses={404: {"description": "no such token"}, 409: {"description": "last operator token"}})
-def revoke_token(token_id: Annotated[int, Path(ge=1, le=MAX_ID)], request: Request, session: SessionDep,
-                 user: OperatorDep) -> None:
+def revoke_token(token_id: Annotated[int, Path(ge=1, le=MAX_ID)], session: SessionDep, user: OperatorDep) -> None:
     row = session.get(Token, token_id)
     if row is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, detail=f"no token {token_id}")
@@ -66,5 +65,5 @@ def revoke_token(token_id: Annotated[int, Path(ge=1, le=MAX_ID)], request: Reque
         operators = session.scalar(select(func.count()).select_from(Token).where(Token.role == "operator"))
         if operators <= 1:
             raise HTTPException(status.HTTP_409_CONFLICT, detail="refusing to revoke the last operator token")
-    session.close()
-    auth.revoke(request.app.state.sessions, token_id)
+    session.delete(row)
+    session.commit()

@@ -9,9 +9,9 @@ from app.importers.common import ImportLimits, ParsedMission, RawPoint, Waypoint
 from app.importers.detect import PARSERS, detect_format, parse_mission
 from app.importers.errors import MissionFormatError, Problem
 from app.importers.export import to_csv, to_geojson
-from app.importers.preview import SegmentInfo, segment_infos
+from app.importers.preview import SegmentInfo, segment_infos, segment_lengths_m
 
 __all__ = [
     "ImportLimits", "MissionFormatError", "PARSERS", "ParsedMission", "Problem", "RawPoint", "SegmentInfo",
-    "Waypoint", "detect_format", "parse_mission", "segment_infos", "to_csv", "to_geojson", "validate_points",
+    "Waypoint", "detect_format", "parse_mission", "segment_infos", "segment_lengths_m", "to_csv", "to_geojson", "validate_points",
 ]

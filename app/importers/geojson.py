@@ -41,7 +41,7 @@ def _features(doc: Any) -> list[tuple[str, Any]]:
         return [(f"features[{i}]", f) for i, f in enumerate(feats)]
     if kind == "Feature":
         return [("feature", doc)]
-    return [("geometry", {"type": "Feature", "geometry": doc, "properties": None})]
+    return [("", {"type": "Feature", "geometry": doc, "properties": None})]  # bare geometry: paths from its root
 
 
 def _position(pos: Any, path: str, speed: Any, controller: Any, props_path: str) -> RawPoint:
@@ -68,14 +68,15 @@ def geojson_from_doc(doc: Any, limits: ImportLimits) -> ParsedMission:
             raise MissionFormatError("expected a Feature", field=path)
         geom = feat.get("geometry")
         props = feat.get("properties") if isinstance(feat.get("properties"), dict) else {}
+        gpath = f"{path}.geometry" if path else ""
         if not isinstance(geom, dict):
-            raise MissionFormatError("feature without a geometry", field=f"{path}.geometry")
+            raise MissionFormatError("feature without a geometry", field=gpath)
         gtype = geom.get("type")
         coords = geom.get("coordinates")
-        cpath = f"{path}.geometry.coordinates"
+        cpath = f"{gpath}.coordinates" if gpath else "coordinates"
         if gtype not in ROUTE_GEOMETRIES:
             raise MissionFormatError(
-                f"{str(gtype)[:40]} is not a route; use LineString, MultiPoint or Point features", field=f"{path}.geometry")
+                f"{str(gtype)[:40]} is not a route; use LineString, MultiPoint or Point features", field=gpath or "type")
         if gtype == "Point":
             raw.append(_position(coords, cpath, props.get("speed"), props.get("controller"), path + ".properties.{}"))
             continue

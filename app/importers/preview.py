@@ -23,14 +23,14 @@ class SegmentInfo:
     segment_class: SegmentClass
 
 
-def segment_infos(latlon_deg: Sequence[tuple[float, float]], hybrid: Hybrid) -> list[SegmentInfo]:
-    """One entry per target segment i -> i+1 (CONTRACT.md Sec. 3: n waypoints, n-1 segments)."""
+def segment_lengths_m(latlon_deg: Sequence[tuple[float, float]]) -> list[float]:
+    """Length of each target segment i -> i+1 (CONTRACT.md Sec. 3: n waypoints, n-1 segments)."""
     if len(latlon_deg) < 2:
         return []
     proj = Projection(GeoPoint(latlon_deg[0][0], latlon_deg[0][1]))
     xy = [proj.to_enu(lat, lon) for lat, lon in latlon_deg]
-    out = []
-    for (x0, y0), (x1, y1) in zip(xy[:-1], xy[1:]):
-        length = math.hypot(x1 - x0, y1 - y0)
-        out.append(SegmentInfo(length, segment_class(length, hybrid)))
-    return out
+    return [math.hypot(x1 - x0, y1 - y0) for (x0, y0), (x1, y1) in zip(xy[:-1], xy[1:])]
+
+
+def segment_infos(latlon_deg: Sequence[tuple[float, float]], hybrid: Hybrid) -> list[SegmentInfo]:
+    return [SegmentInfo(L, segment_class(L, hybrid)) for L in segment_lengths_m(latlon_deg)]

@@ -43,7 +43,8 @@ def heading_reasons(uh: UniHeading, cfg: DualGnss) -> list[str]:
         reasons.append("sol_status")
     if uh.pos_type != cfg.required_pos_type:
         reasons.append("pos_type")
-    if not (abs(uh.baseline_m - cfg.baseline_m) <= cfg.baseline_tolerance_m):
+    # 1e-9 m: a reported 1.2300 m is inside 1.18 +- 0.05 (1.23 - 1.18 is 0.05000000000000004 in floats)
+    if not (abs(uh.baseline_m - cfg.baseline_m) <= cfg.baseline_tolerance_m + 1e-9):
         reasons.append("baseline")
     if not (uh.heading_sd_deg <= cfg.max_heading_sd_deg):
         reasons.append("heading_sd")

@@ -8,7 +8,15 @@ import numpy as np
 import pytest
 
 from nav.config import Evaluation
-from nav.metrics import RunMetrics, acquisition_index, condition_summary, mean_sd, records_metrics, run_metrics
+from nav.metrics import (
+    RunMetrics,
+    acquisition_index,
+    condition_summary,
+    mean_sd,
+    records_metrics,
+    run_metrics,
+    window_stats,
+)
 
 NAN = math.nan
 
@@ -127,3 +135,13 @@ def test_condition_summary_mean_and_sample_sd():
     assert s["evaluated_m"] == pytest.approx(300.0)
     assert mean_sd([0.5]) == {"mean": 0.5, "sd": None}
     assert mean_sd([]) == {"mean": None, "sd": None}
+
+
+def test_window_stats_on_another_signal_over_the_same_samples():
+    e, a, seg, v = cols(LOG)
+    k = run_metrics(e, a, seg, v).acquired_index
+    truth = np.full(len(LOG), 0.02)  # e.g. the ground-truth e_y of the same cycles
+    s = window_stats(truth, v, k)
+    assert s == {"mae": pytest.approx(0.02), "rmse": pytest.approx(0.02), "p95": pytest.approx(0.02),
+                 "max": pytest.approx(0.02), "n": 5}
+    assert window_stats(truth, np.zeros(len(LOG), bool), 0)["mae"] is None

@@ -22,10 +22,10 @@ const EY_MIN_M = 0.10;           // the robot must stand clearly off the line fo
 const SIM_OFFSET_M = 0.5;        // simulation helper: how far left/right to place the robot
 
 export const CHECKS = [
-  { name: "yaw_left", title: "Yaw increases turning left" },
-  { name: "heading_forward", title: "Heading points forward" },
-  { name: "datum_fixed", title: "Datum stays fixed" },
-  { name: "ey_sign", title: "e_y sign (+ left, − right)" },
+  { name: "yaw_left", title: "yaw sign" },
+  { name: "heading_forward", title: "heading forward" },
+  { name: "datum_fixed", title: "datum fixed" },
+  { name: "ey_sign", title: "e_y sign" },
 ];
 
 /** Latest stored result per check from any reasonable answer shape of GET /api/commissioning. */
@@ -57,7 +57,10 @@ export function commissioningSummary(results) {
   let text = `Commissioning: ${passed}/${CHECKS.length} passed`;
   if (failed.length) { tone = "bad"; text += ` · FAILED: ${failed.map((c) => c.title).join(", ")}`; }
   if (missing.length) { if (tone === "good") tone = "warn"; text += ` · not done: ${missing.map((c) => c.title).join(", ")}`; }
-  if (times.length) text += ` · ${fmtTime(times[0])}${times.length > 1 && times[0] !== times[times.length - 1] ? ` – ${fmtTime(times[times.length - 1])}` : ""}`;
+  if (times.length) {
+    const [first, last] = [fmtTime(times[0]), fmtTime(times[times.length - 1])];
+    text += ` · ${first}${last !== first ? ` – ${last}` : ""}`;
+  }
   return { text, tone, allPassed: passed === CHECKS.length };
 }
 
@@ -291,7 +294,7 @@ function render(ctx) {
   let eText = "test line: not marked";
   if (e.p0 && !e.p1 && finite(p.x, p.y)) eText = `line start marked · driven ${Math.hypot(p.x - e.p0[0], p.y - e.p0[1]).toFixed(2)} m`;
   if (e.p0 && e.p1) eText = `e_y to the test line = ${eyText(testEy(s))}${Number.isFinite(e.left) ? ` · left reading ${eyText(e.left)}` : ""}`;
-  const serverEy = s && s.errors && Number.isFinite(s.errors.e_y) ? ` · server e_y (active run) ${eyText(s.errors.e_y)}` : "";
+  const serverEy = s && s.run_id != null && s.errors && Number.isFinite(s.errors.e_y) ? ` · server e_y (active run) ${eyText(s.errors.e_y)}` : "";
   $("#cm-ey_sign-live").textContent = eText + serverEy;
   gate($("#cm-ey_sign-mark-start"), $("#cm-ey_sign-reason"), base);
   let endWhy = base || (e.p0 ? "" : "Mark the line start first.");

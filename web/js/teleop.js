@@ -69,7 +69,7 @@ export function initTeleop(ctx) {
       if (ws !== sock) return;
       ws = null;
       link = "closed";
-      if (ev.code === LEASE_CLOSE_CODE) refuse(ev.reason || "lease held by another operator");
+      if (ev.code === LEASE_CLOSE_CODE) refuse(ev.reason || "teleop lease held by another operator");
       else if (ev.code === 1008 || ev.code === 4401 || ev.code === 4403) refuse("not authorised to drive (log in as an operator)");
       else if (holding()) note("Teleop link closed while driving: stopped. Release and press again.");
       drop();
@@ -78,11 +78,14 @@ export function initTeleop(ctx) {
   }
 
   function refuse(message) {
+    if (ws) { const s = ws; ws = null; link = "closed"; try { s.close(); } catch { /* gone */ } }
     const box = $("#teleop-refused");
-    box.textContent = `Teleop refused: ${message}. Someone else holds the drive lease; the robot will not take your commands until they release it.`;
+    const lease = /lease/i.test(message);
+    box.textContent = `Teleop refused: ${message}. ` + (lease
+      ? "Another operator is driving; your commands are not reaching the robot. Try again when they release."
+      : "Your commands are not reaching the robot.");
     box.hidden = false;
     drop();
-    if (ws) { const s = ws; ws = null; link = "closed"; try { s.close(); } catch { /* gone */ } }
   }
   const note = (t) => { $("#teleop-note").textContent = t; };
 

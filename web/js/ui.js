@@ -102,9 +102,11 @@ export async function busy(button, fn) {
   }
 }
 
+/** Local time as "YYYY-MM-DD HH:MM" (24 h, the same on every phone, unlike toLocaleString). */
 export function fmtTime(iso) {
   if (!iso) return "—";
   const d = typeof iso === "number" ? new Date(iso * 1000) : new Date(iso);
   if (Number.isNaN(d.getTime())) return String(iso);
-  return d.toLocaleString([], { year: "numeric", month: "2-digit", day: "2-digit", hour: "2-digit", minute: "2-digit" });
+  const p = (n) => String(n).padStart(2, "0");
+  return `${d.getFullYear()}-${p(d.getMonth() + 1)}-${p(d.getDate())} ${p(d.getHours())}:${p(d.getMinutes())}`;
 }

@@ -1,0 +1,110 @@
+"""Missions in the database: create (one transaction), read as the public model, delete.
+
+Also the helpers the runtime uses to load a mission's waypoints. A mission is immutable once
+stored; deleting one that runs refer to only archives it (``deleted_at``), so every run keeps
+the geometry it was driven on.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+from sqlalchemy import func, select
+from sqlmodel import Session
+
+from app.api.schemas import MissionOut, SegmentOut, WaypointOut
+from app.importers import ParsedMission, Waypoint, segment_lengths_m, to_csv
+from app.models import ACTIVE_RUN_STATES, Mission, Run, Waypoint as WaypointRow, utcnow
+from nav.config import Hybrid
+from nav.path import segment_class
+
+
+class MissionBusy(Exception):
+    """A run is active on the mission (HTTP 409)."""
+
+    def __init__(self, run_id: int | None, state: str):
+        self.run_id, self.state = run_id, state
+        which = f"run {run_id}" if run_id is not None else "a run"
+        super().__init__(f"{which} is active on this mission (state {state}); abort it first")
+
+
+def sha256_hex(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def canonical_hash(waypoints: Sequence[Waypoint]) -> str:
+    """Hash of a mission that came without a file: its canonical CSV export."""
+    return sha256_hex(to_csv(waypoints).encode("utf-8"))
+
+
+def create_mission(session: Session, parsed: ParsedMission, name: str, source_name: str | None,
+                   file_hash: str) -> tuple[Mission, list[WaypointRow]]:
+    """Store mission and waypoints in one transaction (all or nothing)."""
+    lengths = segment_lengths_m([(w.lat_deg, w.lon_deg) for w in parsed.waypoints])
+    mission = Mission(name=name, source_format=parsed.format, source_name=source_name, file_hash=file_hash,
+                      length_m=sum(lengths), segment_lengths_m=lengths)
+    rows = []
+    try:
+        session.add(mission)
+        session.flush()
+        rows = [WaypointRow(mission_id=mission.id, seq=k, lat=w.lat_deg, lon=w.lon_deg, speed=w.speed_mps,
+                            controller=w.controller) for k, w in enumerate(parsed.waypoints)]
+        session.add_all(rows)
+        session.commit()
+    except Exception:
+        session.rollback()
+        raise
+    return mission, rows
+
+
+def get_mission(session: Session, mission_id: int) -> Mission | None:
+    mission = session.get(Mission, mission_id)
+    return None if mission is None or mission.deleted_at is not None else mission
+
+
+def list_missions(session: Session) -> list[Mission]:
+    return list(session.scalars(select(Mission).where(Mission.deleted_at.is_(None)).order_by(Mission.id)))
+
+
+def waypoint_rows(session: Session, mission_id: int) -> list[WaypointRow]:
+    return list(session.scalars(select(WaypointRow).where(WaypointRow.mission_id == mission_id)
+                                .order_by(WaypointRow.seq)))
+
+
+def load_waypoints(session: Session, mission_id: int) -> list[Waypoint]:
+    """The mission's waypoints as importer values (for the runtime and the exports)."""
+    return [Waypoint(r.lat, r.lon, r.speed, r.controller) for r in waypoint_rows(session, mission_id)]
+
+
+def mission_out(mission: Mission, rows: Sequence[WaypointRow], hybrid: Hybrid, notes: Sequence[str] = ()) -> MissionOut:
+    segments = [SegmentOut(length_m=L, class_=segment_class(L, hybrid)) for L in mission.segment_lengths_m]
+    return MissionOut(
+        id=mission.id, name=mission.name, created_at=mission.created_at, source_format=mission.source_format,
+        source_name=mission.source_name, file_hash=mission.file_hash,
+        waypoints=[WaypointOut(lat=r.lat, lon=r.lon, speed=r.speed, controller=r.controller) for r in rows],
+        segments=segments, segment_count=len(segments), length_m=mission.length_m, notes=list(notes),
+    )
+
+
+@dataclass(frozen=True)
+class Deleted:
+    archived: bool  # True: runs refer to it, so it is hidden, not erased
+
+
+def delete_mission(session: Session, mission: Mission, runtime: Any = None) -> Deleted:
+    active_id = getattr(runtime, "active_mission_id", None)
+    if active_id is not None and active_id == mission.id:
+        raise MissionBusy(getattr(runtime, "active_run_id", None), "active")
+    active = session.scalars(select(Run).where(Run.mission_id == mission.id, Run.state.in_(ACTIVE_RUN_STATES))).first()
+    if active is not None:
+        raise MissionBusy(active.id, active.state)
+    runs = session.scalar(select(func.count()).select_from(Run).where(Run.mission_id == mission.id))
+    if runs:
+        mission.deleted_at = utcnow()
+        session.add(mission)
+    else:
+        session.delete(mission)  # waypoints go with it (ON DELETE CASCADE)
+    session.commit()
+    return Deleted(archived=bool(runs))
