@@ -250,8 +250,9 @@ def format_table(doc: dict) -> str:
     ratio = doc["sim_s"] / doc["wall_s"] if doc["wall_s"] > 0 else math.inf
     lines.append("")
     lines.append(
-        f"route {doc['route_m']:.1f} m; {runs_total} runs; metres, run-level mean±sd after sustained acquisition; "
-        f"simulated {doc['sim_s']:.0f} s in {doc['wall_s']:.1f} s wall ({ratio:.0f}x, {doc['jobs']} jobs)")
+        f"route {doc['route_m']:.1f} m; {runs_total} run{'s' if runs_total != 1 else ''}; metres, run-level mean±sd after sustained acquisition; "
+        f"simulated {doc['sim_s']:.0f} s in {doc['wall_s']:.1f} s wall ({ratio:.0f}x with {doc['jobs']} job{'s' if doc['jobs'] != 1 else ''}; "
+        f"{doc['sim_s'] / max(doc['cpu_s'], 1e-9):.0f}x per CPU-second of the runs)")
     return "\n".join(lines)
 
 
@@ -300,12 +301,14 @@ def run(args) -> int:
         conditions.append(summarise(c, loc, runs, paper.get((c, loc))))
     wall_s = time.perf_counter() - t0
     sim_s = float(sum(r.sim_s for r in results))
+    cpu_s = float(sum(r.cpu_s for r in results))
     doc = {
         "route_m": results[0].route_m if results else 0.0,
         "conditions": conditions,
         "wall_s": wall_s,
         "sim_s": sim_s,
         "sim_to_wall": sim_s / wall_s if wall_s > 0 else None,
+        "cpu_s": cpu_s,  # CPU seconds of the runs in all workers: sim_s / cpu_s is the per-core rate
         "seed": args.seed,
         "jobs": jobs,
         "runs_per_condition": args.runs,

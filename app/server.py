@@ -23,7 +23,7 @@ from contextlib import asynccontextmanager
 from pathlib import Path
 from typing import Any
 
-from fastapi import FastAPI, Request
+from fastapi import FastAPI, HTTPException, Request
 from fastapi.encoders import jsonable_encoder
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
@@ -102,6 +102,34 @@ async def _unexpected(_request: Request, exc: Exception) -> JSONResponse:
     return JSONResponse(status_code=500, content={"detail": "internal server error"})
 
 
+class BodyLimit:
+    """Refuse request bodies over ``max_bytes`` with a JSON 413 (Starlette's own limit answers in
+    plain text): by Content-Length before reading, and while streaming for chunked uploads."""
+
+    def __init__(self, app: Any, max_bytes: int):
+        self.app, self.max_bytes = app, max_bytes
+
+    async def __call__(self, scope, receive, send):  # noqa: ANN001, ANN204 - ASGI
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+        detail = f"request body over {self.max_bytes} bytes (server.max_upload_bytes plus form overhead)"
+        length = dict(scope.get("headers") or []).get(b"content-length", b"")
+        if length.isdigit() and int(length) > self.max_bytes:
+            return await JSONResponse({"detail": detail}, status_code=413)(scope, receive, send)
+        total = 0
+
+        async def limited():  # noqa: ANN202
+            nonlocal total
+            message = await receive()
+            if message["type"] == "http.request":
+                total += len(message.get("body", b""))
+                if total > self.max_bytes:
+                    raise HTTPException(413, detail=detail)
+            return message
+
+        await self.app(scope, limited, send)
+
+
 def _install_web(app: FastAPI, web_dir: Path) -> None:
     """Serve ``web/`` (``index.html`` at ``/``) for paths no route matched (outside ``/api``)."""
     if not web_dir.is_dir():
@@ -136,7 +164,6 @@ def create_app(cfg: Config, db_path: str, runtime: Any = None, *, web_dir: Path 
             engine.dispose()
 
     app = FastAPI(title="rownav", version=VERSION, lifespan=lifespan,
-                  max_body_size=cfg.server.max_upload_bytes + _MULTIPART_SLACK_BYTES,
                   description="RTK-GNSS row navigation appliance. Every route except GET /api/health needs "
                               "`Authorization: Bearer <token>` (or the login cookie).")
     app.state.cfg = cfg
@@ -148,6 +175,7 @@ def create_app(cfg: Config, db_path: str, runtime: Any = None, *, web_dir: Path 
     app.add_exception_handler(RequestValidationError, _validation_error)
     app.add_exception_handler(OperationalError, _db_busy)
     app.add_exception_handler(Exception, _unexpected)
+    app.add_middleware(BodyLimit, max_bytes=cfg.server.max_upload_bytes + _MULTIPART_SLACK_BYTES)
     for module in (health, auth_routes, tokens, missions):
         app.include_router(module.router)
     _install_web(app, web_dir or WEB_DIR)

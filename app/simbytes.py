@@ -41,10 +41,11 @@ import struct
 from dataclasses import dataclass
 
 import numpy as np
+from pyrtcm.rtcmhelpers import calc_crc24q
 
-from drivers import hwt905, nmea, unicore
-from drivers.feather import decode_feedback
+from drivers import hwt905, nmea, rtcm, unicore
 from drivers.errors import DriverError
+from drivers.feather import decode_feedback
 from drivers.firmware import rownav_fw
 from drivers.streams import DecodeErrorRecord, make_decoder
 from nav.config import Config
@@ -121,11 +122,54 @@ class _FeedbackLines:
             except DriverError as exc:
                 out.append(DecodeErrorRecord(t_s, at, str(exc)))
                 continue
+            except Exception as exc:  # never raise out of a decoder (as drivers.streams)
+                out.append(DecodeErrorRecord(t_s, at, f"internal decoder error: {type(exc).__name__}: {exc}"))
+                continue
             if fb is not None:
                 out.append(fb)
         if len(self._buf) > _MAX_HOST_LINE:
             self._at += len(self._buf)
             self._buf = b""
+        return out
+
+
+class _Um982Input:
+    """What the host writes to the UM982: command lines, and RTCM corrections (NTRIP) on the same
+    port. Whole RTCM frames (0xD3, length, CRC-24Q) are absorbed, as the receiver does; the
+    remaining printable ASCII forms the command lines."""
+
+    def __init__(self) -> None:
+        self._buf = bytearray()
+        self._line = bytearray()
+        self.rtcm_frames = 0
+
+    def feed(self, data: bytes) -> list[str]:
+        buf = self._buf
+        buf += data
+        out: list[str] = []
+        pos, n = 0, len(buf)
+        while pos < n:
+            b = buf[pos]
+            if b == rtcm.PREAMBLE:
+                if pos + rtcm.HEADER_LEN > n:
+                    break  # wait for the header
+                total = rtcm.frame_length(bytes(buf[pos : pos + rtcm.HEADER_LEN]))
+                if total is not None:
+                    if pos + total > n:
+                        break  # wait for the rest of the frame
+                    if calc_crc24q(bytes(buf[pos : pos + total])) == 0:
+                        self.rtcm_frames += 1
+                        pos += total
+                        continue
+            elif b == 0x0A:
+                line = self._line.decode("ascii").strip()
+                self._line.clear()
+                if line:
+                    out.append(line)
+            elif 0x20 <= b < 0x7F and len(self._line) < _MAX_HOST_LINE:
+                self._line.append(b)
+            pos += 1
+        del buf[:pos]
         return out
 
 
@@ -147,9 +191,9 @@ class SimBytes:
         self._tick_s = 1.0 / cfg.safety.bridge.can_rate_hz
         self._out: list[tuple[float, int, Chunk]] = []
         self._seq = 0
-        self._host_lines: dict[str, bytes] = {}
+        self._um982_in = _Um982Input()
         self._decoders: dict[str, object] = {}
-        self.stats = {"bytes_out": {}, "bytes_in": {}, "garbage_bursts": 0, "dropped_in": 0, "dropped_out": 0, "imu_config_frames": 0, "binary_in": 0}
+        self.stats = {"bytes_out": {}, "bytes_in": {}, "garbage_bursts": 0, "dropped_in": 0, "dropped_out": 0, "imu_config_frames": 0, "rtcm_frames_in": 0}
 
     @property
     def t_s(self) -> float:
@@ -237,25 +281,11 @@ class SimBytes:
             if lines and self.faults.active(t).bridge != "drop":
                 self._push(t, "feather", b"".join(x.encode("ascii", "replace") + b"\r\n" for x in lines))
         elif port == "um982":
-            for line in self._lines(port, data):
-                # RTCM corrections (binary, from NTRIP) share the port: the command is the printable
-                # ASCII tail of the line; the binary part before it is absorbed.
-                line = line.rstrip(b"\r")
-                i = len(line)
-                while i > 0 and 0x20 <= line[i - 1] < 0x7F:
-                    i -= 1
-                self.stats["binary_in"] += i
-                text = line[i:].strip().decode("ascii")
-                if text[:1].isalpha():
-                    self._push(t, "um982", unicore.encode_reply(text))
+            for text in self._um982_in.feed(bytes(data)):
+                self._push(t, "um982", unicore.encode_reply(text))
+            self.stats["rtcm_frames_in"] = self._um982_in.rtcm_frames
         elif port == "imu":
             self.stats["imu_config_frames"] += bytes(data).count(b"\xff\xaa")
-
-    def _lines(self, port: str, data: bytes) -> list[bytes]:
-        buf = self._host_lines.get(port, b"") + bytes(data)
-        *lines, rest = buf.split(b"\n")
-        self._host_lines[port] = rest[-_MAX_HOST_LINE:]
-        return lines
 
     # ------------------------------------------------------------------ in-memory hand-off
 

@@ -43,7 +43,7 @@ from app.simbytes import SimBytes
 from drivers.bridge import Bridge
 from drivers.streams import DecodeErrorRecord
 from nav.config import Config
-from nav.geo import GeoPoint, Projection
+from nav.geo import GeoPoint
 from nav.localization.factory import make_front_end
 from nav.metrics import RunMetrics, run_metrics
 from nav.path import Route, segment_class
@@ -74,6 +74,7 @@ class RunResult:
     reason: str
     sim_s: float
     wall_s: float
+    cpu_s: float  # CPU time of this process for the run (wall_s also counts waiting for a core)
     route_m: float  # mission route w1..wn (the connector excluded)
     start_pose: tuple[float, float, float]  # sim-world ENU x, y, psi
     nmpc_solve_ms: np.ndarray
@@ -131,7 +132,7 @@ def simulate_run(
     keep_log: bool = True,
 ) -> RunResult:
     """One run of ``controller`` with ``localization`` ("single" | "dual") over ``route_latlon``."""
-    wall0 = time.perf_counter()
+    wall0, cpu0 = time.perf_counter(), time.process_time()
     if localization not in ("single", "dual"):
         raise SimRunError(f"unknown localization {localization!r}; known: single, dual")
     if len(route_latlon) < 2:
@@ -244,7 +245,7 @@ def simulate_run(
         controller=controller, localization=localization, seed=seed, metrics=metrics,
         true_mae=true_mae, noise_floor_mae=noise_mae, completed=completed,
         final_phase=follower.phase, reason=str(last.get("reasons", "")), sim_s=float(sim_s),
-        wall_s=time.perf_counter() - wall0, route_m=float(mission_m),
+        wall_s=time.perf_counter() - wall0, cpu_s=time.process_time() - cpu0, route_m=float(mission_m),
         start_pose=tuple(float(v) for v in start_pose), nmpc_solve_ms=nmpc_ms.astype(float),
         nmpc_deadline_hits=deadline, decode_errors=decode_errors, class_mae=class_mae, tracking=tracking,
         trace=trace,

@@ -89,13 +89,12 @@ def _frame(kind: int, payload: bytes) -> bytes:
 def encode(msg: ImuMessage) -> bytes:
     """ImuAngle / ImuAccel / ImuGyro -> one frame (values clamped to the int16 range).
 
-    Angles in [-180, 180): +180 deg is written as raw -32768 (= -180 deg, the same direction).
+    Roll and yaw in [-180, 180): +180 deg is written as raw -32768 (= -180 deg, the same angle).
     """
     if isinstance(msg, ImuAngle):
-        words = [_raw(msg.roll_deg, _ANGLE_SCALE), _raw(msg.pitch_deg, _ANGLE_SCALE)]
-        yaw = round(msg.yaw_deg / _ANGLE_SCALE)
-        words.append(((yaw + 32768) % 65536) - 32768)  # wrap, do not clamp: yaw is circular
-        return _frame(TYPE_ANGLE, _ANGLE_WORDS.pack(*words, msg.version & 0xFFFF))
+        roll, yaw = (((round(a / _ANGLE_SCALE) + 32768) % 65536) - 32768 for a in (msg.roll_deg, msg.yaw_deg))
+        pitch = _raw(msg.pitch_deg, _ANGLE_SCALE)  # roll and yaw wrap (circular), pitch clamps
+        return _frame(TYPE_ANGLE, _ANGLE_WORDS.pack(roll, pitch, yaw, msg.version & 0xFFFF))
     if isinstance(msg, ImuAccel):
         values, scale, kind = (msg.ax_mps2, msg.ay_mps2, msg.az_mps2), _ACCEL_SCALE, TYPE_ACCEL
     elif isinstance(msg, ImuGyro):

@@ -20,7 +20,11 @@ decimal value of the configured number, so 1.18 m +- 0.05 m gives ``CONFIG HEADI
 
 Replies: the receiver answers a command with ``$command,<command>,response: OK*HH`` (or another
 verdict text on rejection). Published UM98x captures carry a checksum that includes the ``$``
-(e.g. ``$command,MODE,response: OK*5D``); the plain NMEA form is accepted as well.
+(e.g. ``$command,MODE,response: OK*5D``); the plain NMEA form is accepted as well. Taking both
+means one byte changed by XOR 0x24 can pass as the other form (the fuzz tests pin this down);
+replies only confirm commands and never carry navigation data. The mode and heading-geometry
+commands need a confirmation (``reply_required``); log requests confirm themselves when the logs
+arrive, and the replies to UNLOG/SAVECONFIG may be lost in the stream or late (NVM write).
 """
 
 from __future__ import annotations
@@ -193,8 +197,9 @@ class CommandReply:
 def round_half_up_cm(metres: float) -> int:
     """Metres -> whole centimetres, half up, on the decimal value as written.
 
-    A decimal shift, not ``metres * 100`` in floating point: 1.185 m is 118.5 cm and gives 119
-    (the reference's banker's ``round`` gives 118 for 1.185 and for 1.175 gives 118 too).
+    A decimal shift, not ``metres * 100`` in floating point: 1.185 m is 118.5 cm and gives 119,
+    where the reference's ``round(1.185 * 100)`` gives 118 (118.49999999999999, and banker's
+    rounding would take 118.5 to 118 as well).
     """
     return int(Decimal(repr(float(metres))).scaleb(2).quantize(Decimal(1), rounding=ROUND_HALF_UP))
 

@@ -216,6 +216,8 @@ class Runs(_Section):
     dropout_debounce_s: float = Field(1.0, ge=0, description="valid this long before continuing")
     dropout_pause_s: float = Field(10.0, gt=0, description="past this the run is paused")
     approach_limit_m: float = Field(30.0, gt=0, description="first waypoint farther -> 409")
+    commit_timeout_s: float = Field(5.0, gt=0, description="wall s a segment commit may stay unconfirmed; then the run pauses")
+    action_timeout_s: float = Field(2.0, gt=0, description="wall s an API call waits for the control loop's answer")
 
 
 class Safety(_Section):
@@ -358,6 +360,8 @@ class Sim(_Section):
     start_yaw_rad: float = math.pi / 2
     start_h_m: float = Field(180.0, description="ellipsoidal height of the sim origin")
     seed: int = 0
+    pose_save_period_s: float = Field(1.0, gt=0, description="rownav serve --sim: pose saved this often (sim s)")
+    world_step_s: float = Field(0.01, gt=0, le=0.01, description="serve --sim: world advanced at least every this (sim s, >= 100 Hz)")
 
 
 # ---------------------------------------------------------------- server
@@ -367,6 +371,11 @@ class Server(_Section):
     host: str = "127.0.0.1"
     port: int = Field(8000, gt=0, lt=65536)
     viewer_port: int = Field(8080, ge=0, lt=65536)
+    viewer_poll_hz: float = Field(10.0, gt=0, le=100, description="3-D view: status polls per second")
+    viewer_trail_poses: int = Field(600, ge=2, description="3-D view: poses kept in the robot's trail")
+    viewer_trail_step_m: float = Field(0.02, ge=0, description="3-D view: min travel between trail poses")
+    viewer_plot_window_s: float = Field(30.0, gt=0, description="3-D view: e_y plot time window")
+    viewer_max_labels: int = Field(200, ge=0, description="3-D view: waypoint index labels at most (evenly thinned)")
     db_path: str = "rownav.db"
     max_upload_bytes: int = Field(5_000_000, gt=0)
     login_max_failures: int = Field(5, ge=1)
@@ -375,6 +384,7 @@ class Server(_Section):
     db_busy_timeout_s: float = Field(5.0, gt=0, description="SQLite busy timeout")
     session_cookie_max_age_s: int = Field(30 * 86400, gt=0, description="browser login lifetime")
     min_token_chars: int = Field(16, ge=1, description="shorter ROWNAV_TOKEN refused off loopback")
+    run_log_flush_s: float = Field(0.5, gt=0, description="run samples written to the DB and files at least this often (wall s)")
 
 
 class Config(_Section):

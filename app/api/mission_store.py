@@ -68,6 +68,17 @@ def list_missions(session: Session) -> list[Mission]:
     return list(session.scalars(select(Mission).where(Mission.deleted_at.is_(None)).order_by(Mission.id)))
 
 
+def missions_with_waypoints(session: Session) -> list[tuple[Mission, list[WaypointRow]]]:
+    """Every live mission with its waypoints, in two queries (not one per mission)."""
+    missions = list_missions(session)
+    by_id: dict[int, list[WaypointRow]] = {m.id: [] for m in missions}
+    query = (select(WaypointRow).join(Mission, Mission.id == WaypointRow.mission_id)
+             .where(Mission.deleted_at.is_(None)).order_by(WaypointRow.mission_id, WaypointRow.seq))
+    for row in session.scalars(query):
+        by_id.setdefault(row.mission_id, []).append(row)
+    return [(m, by_id[m.id]) for m in missions]
+
+
 def waypoint_rows(session: Session, mission_id: int) -> list[WaypointRow]:
     return list(session.scalars(select(WaypointRow).where(WaypointRow.mission_id == mission_id)
                                 .order_by(WaypointRow.seq)))

@@ -4,7 +4,11 @@ delete, export as CSV/GeoJSON (CONTRACT.md Sec. 2).
 A rejected upload stores nothing: the file is parsed and validated completely before the one
 transaction that writes the mission and its waypoints. Format errors are 422 (413 over
 ``server.max_upload_bytes``, 415 for an unsupported format) with
-``{"detail": {"message": "line 7, latitude: ...", "line", "field", "errors": [...]}}``.
+``{"detail": {"message": "line 7, latitude: ...", "line", "field", "errors": [...]}}``: ``message``
+names the place itself; each of ``errors`` has ``line``/``field`` and a bare ``message``. The
+validate endpoint answers 200 with the same ``errors`` list and ``valid: false`` instead.
+JSON missions that do not fit the schema get FastAPI's 422 list (``loc`` names the field).
+Deleting a mission that runs refer to archives it (hidden, kept for the runs' history).
 """
 
 from __future__ import annotations
@@ -153,7 +157,8 @@ def create_mission(src: SourceDep, session: SessionDep, cfg: ConfigDep) -> Missi
     except MissionFormatError as exc:
         raise _format_error(exc) from None
     file_hash = store.sha256_hex(src.data) if src.data is not None else store.canonical_hash(parsed.waypoints)
-    mission, rows = store.create_mission(session, parsed, _name(src, parsed), src.filename, file_hash)
+    source_name = src.filename[:255] if src.filename else None
+    mission, rows = store.create_mission(session, parsed, _name(src, parsed), source_name, file_hash)
     return store.mission_out(mission, rows, cfg.control.hybrid, parsed.notes)
 
 
@@ -173,8 +178,7 @@ def validate_mission(src: SourceDep, cfg: ConfigDep) -> MissionPreview:
 
 @router.get("")
 def list_missions(session: SessionDep, cfg: ConfigDep, _user: ViewerDep) -> list[MissionOut]:
-    return [store.mission_out(m, store.waypoint_rows(session, m.id), cfg.control.hybrid)
-            for m in store.list_missions(session)]
+    return [store.mission_out(m, rows, cfg.control.hybrid) for m, rows in store.missions_with_waypoints(session)]
 
 
 def _mission_or_404(session, mission_id: int):  # noqa: ANN001, ANN202

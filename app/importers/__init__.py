@@ -13,5 +13,6 @@ from app.importers.preview import SegmentInfo, segment_infos, segment_lengths_m
 
 __all__ = [
     "ImportLimits", "MissionFormatError", "PARSERS", "ParsedMission", "Problem", "RawPoint", "SegmentInfo",
-    "Waypoint", "detect_format", "parse_mission", "segment_infos", "segment_lengths_m", "to_csv", "to_geojson", "validate_points",
+    "Waypoint", "detect_format", "parse_mission", "segment_infos", "segment_lengths_m", "to_csv", "to_geojson",
+    "validate_points",
 ]

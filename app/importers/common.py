@@ -166,8 +166,8 @@ def _validate_one(p: RawPoint, limits: ImportLimits, problems: list[Problem]) ->
     controller = None
     if not _blank(p.controller):
         if not isinstance(p.controller, str) or p.controller.strip().lower() not in limits.controllers:
-            problems.append(Problem(
-                f"unknown controller {p.controller!r}; known: {', '.join(limits.controllers)}", p.line, p.controller_field))
+            known = ", ".join(limits.controllers)
+            problems.append(Problem(f"unknown controller {p.controller!r}; known: {known}", p.line, p.controller_field))
             ok = False
         else:
             controller = p.controller.strip().lower()
@@ -176,7 +176,8 @@ def _validate_one(p: RawPoint, limits: ImportLimits, problems: list[Problem]) ->
     return Waypoint(lat, lon, speed, controller, p.line)
 
 
-def validate_points(raw: Sequence[RawPoint], limits: ImportLimits, problems: list[Problem] | None = None) -> tuple[Waypoint, ...]:
+def validate_points(raw: Sequence[RawPoint], limits: ImportLimits,
+                    problems: list[Problem] | None = None) -> tuple[Waypoint, ...]:
     """Apply the shared rules; raise one :class:`MissionFormatError` listing every problem found.
 
     ``problems`` may carry the format parser's own findings (e.g. CSV field counts) so that one

@@ -75,8 +75,8 @@ def geojson_from_doc(doc: Any, limits: ImportLimits) -> ParsedMission:
         coords = geom.get("coordinates")
         cpath = f"{gpath}.coordinates" if gpath else "coordinates"
         if gtype not in ROUTE_GEOMETRIES:
-            raise MissionFormatError(
-                f"{str(gtype)[:40]} is not a route; use LineString, MultiPoint or Point features", field=gpath or "type")
+            raise MissionFormatError(f"{str(gtype)[:40]} is not a route; use LineString, MultiPoint or Point features",
+                                     field=gpath or "type")
         if gtype == "Point":
             raw.append(_position(coords, cpath, props.get("speed"), props.get("controller"), path + ".properties.{}"))
             continue

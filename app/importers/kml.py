@@ -59,7 +59,7 @@ class _Handler:
             self._geometry = local
         elif local == "coordinates" and self._geometry is not None:
             self._text, self._text_line = [], self.p.CurrentLineNumber
-        elif local == "name" and self.name is None and len(self.stack) >= 2 and self.stack[-2] in ("Document", "Folder"):
+        elif local == "name" and self.name is None and self.stack[-2:-1] in (["Document"], ["Folder"]):
             self._text, self._text_line = [], self.p.CurrentLineNumber
 
     def data(self, text: str) -> None:

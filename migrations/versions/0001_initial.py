@@ -69,7 +69,8 @@ def upgrade() -> None:
         sa.Column('ended_at', sa.DateTime(), nullable=True),
         sa.Column('metrics', sa.JSON(), nullable=True),
         sa.Column('provenance', sa.JSON(), nullable=True),
-        sa.ForeignKeyConstraint(['mission_id'], ['missions.id'], name=op.f('fk_runs_mission_id_missions'), ondelete='RESTRICT'),
+        sa.ForeignKeyConstraint(['mission_id'], ['missions.id'], name=op.f('fk_runs_mission_id_missions'),
+                                ondelete='RESTRICT'),
         sa.PrimaryKeyConstraint('id', name=op.f('pk_runs')),
         sqlite_autoincrement=True,
     )
@@ -86,7 +87,8 @@ def upgrade() -> None:
         sa.Column('lon', sa.Float(), nullable=False),
         sa.Column('speed', sa.Float(), nullable=True),
         sa.Column('controller', sa.String(length=10), nullable=True),
-        sa.ForeignKeyConstraint(['mission_id'], ['missions.id'], name=op.f('fk_waypoints_mission_id_missions'), ondelete='CASCADE'),
+        sa.ForeignKeyConstraint(['mission_id'], ['missions.id'], name=op.f('fk_waypoints_mission_id_missions'),
+                                ondelete='CASCADE'),
         sa.PrimaryKeyConstraint('id', name=op.f('pk_waypoints')),
         sa.UniqueConstraint('mission_id', 'seq', name='uq_waypoints_mission_seq'),
     )

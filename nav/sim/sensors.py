@@ -73,13 +73,6 @@ class Gauss:
         return self._buf[i]
 
 
-def quantise(value: float, lsb: float) -> float:
-    """Round to the int16 scale of a WitMotion field (clamped to the int16 range)."""
-    raw = round(value / lsb)
-    raw = max(-32768, min(32767, raw))
-    return raw * lsb
-
-
 def wrap_deg(a: float) -> float:
     a = (a + 180.0) % 360.0 - 180.0
     return -180.0 if a >= 180.0 else a
@@ -275,37 +268,31 @@ class Hwt905Sensor:
         self.bias_deg = 0.0  # calibrated at start; drifts as a random walk
 
     def sample(self, t_epoch: float, psi_rad: float, v_mps: float, yaw_rate_radps: float, a_mps2: float, faults: FaultState) -> list:
-        s, g = self._s, self._g
+        s, g, m = self._s, self._g, self._sign
         self.bias_deg += self._rw_deg * g()
-        n = [g() for _ in range(9)]
+        n0, n1, n2, n3, n4, n5, n6, n7, n8 = g(), g(), g(), g(), g(), g(), g(), g(), g()
         if faults.imu == "drop":
             return []
         t = t_epoch + self.latency_s
         # Eq. (imu-yaw) inverted: psi = m psi_imu + psi_off  =>  psi_imu = m (psi - psi_off) for m = +-1.
-        yaw = math.degrees(self._sign * (psi_rad - self._off_rad)) + self.bias_deg + s.imu_yaw_sd_deg * n[0]
+        yaw = math.degrees(m * (psi_rad - self._off_rad)) + self.bias_deg + s.imu_yaw_sd_deg * n0
         if faults.imu_yaw == "jump":
             yaw += s.imu_yaw_jump_deg
-        yaw = wrap_deg(yaw)
-        yaw_q = quantise(yaw, ANGLE_LSB_DEG)
+        yaw_q = round(wrap_deg(yaw) / ANGLE_LSB_DEG) * ANGLE_LSB_DEG  # int16 scale; +180 is -180
         if yaw_q >= 180.0:
             yaw_q -= 360.0
-        tilt = s.imu_tilt_sd_deg
-        acc, gyr = s.imu_accel_sd_mps2, s.imu_gyro_sd_degps
-        wz = self._sign * math.degrees(yaw_rate_radps)  # an upside-down mount (m = -1) sees -omega
+        tilt, acc, gyr = s.imu_tilt_sd_deg, s.imu_accel_sd_mps2, s.imu_gyro_sd_degps
+        wz = m * math.degrees(yaw_rate_radps)  # an upside-down mount (m = -1) sees -omega
+        # Physical values stay far inside the int16 ranges (16 g, 2000 deg/s): plain rounding.
+        qa, qg, qt = ACCEL_LSB_MPS2, GYRO_LSB_DEGPS, ANGLE_LSB_DEG
         return [
             ImuAccel(
                 t,
-                quantise(a_mps2 + acc * n[1], ACCEL_LSB_MPS2),
-                quantise(self._sign * v_mps * yaw_rate_radps + acc * n[2], ACCEL_LSB_MPS2),
-                quantise(self._sign * GRAVITY_MPS2 + acc * n[3], ACCEL_LSB_MPS2),
+                round((a_mps2 + acc * n1) / qa) * qa,
+                round((m * v_mps * yaw_rate_radps + acc * n2) / qa) * qa,
+                round((m * GRAVITY_MPS2 + acc * n3) / qa) * qa,
                 _IMU_TEMP_C,
             ),
-            ImuGyro(
-                t,
-                quantise(gyr * n[4], GYRO_LSB_DEGPS),
-                quantise(gyr * n[5], GYRO_LSB_DEGPS),
-                quantise(wz + gyr * n[6], GYRO_LSB_DEGPS),
-                _IMU_TEMP_C,
-            ),
-            ImuAngle(t, quantise(tilt * n[7], ANGLE_LSB_DEG), quantise(tilt * n[8], ANGLE_LSB_DEG), yaw_q),
+            ImuGyro(t, round(gyr * n4 / qg) * qg, round(gyr * n5 / qg) * qg, round((wz + gyr * n6) / qg) * qg, _IMU_TEMP_C),
+            ImuAngle(t, round(tilt * n7 / qt) * qt, round(tilt * n8 / qt) * qt, yaw_q),
         ]

@@ -45,14 +45,16 @@ REAL = [
     # CRLF file: home, one waypoint (item 1), RTL
     ("ardupilot/rover-path-planning-mission.txt", "wpl", 1, (40.073799, -105.229156), (40.073799, -105.229156)),
     # items 0, 1, 4, 5, 6 are NAV_WAYPOINT (2 = DO_CHANGE_SPEED, 3 = LOITER_TIME, 7 = RTL)
-    ("qgroundcontrol/ArduPilotSITL-ArduRover.plan", "qgc_plan", 5, (-35.3497863, 149.1817532), (-35.363261, 149.1321836)),
+    ("qgroundcontrol/ArduPilotSITL-ArduRover.plan", "qgc_plan", 5, (-35.3497863, 149.1817532),
+     (-35.363261, 149.1321836)),
     # item 0 is a TAKEOFF (22), then the 4 corners
     ("qgroundcontrol/simple_square.plan", "qgc_plan", 4, (47.398742, 8.546594), (47.396742, 8.546594)),
     # two LineString placemarks of two points each, concatenated in document order
     ("togeojson/linestring.kml", "kml", 4, (37.824664, -122.364383), (37.824423, -122.363917)),
     ("togeojson/linestring.expected.geojson", "geojson", 4, (37.824664, -122.364383), (37.824423, -122.363917)),
     ("togeojson/point.kml", "kml", 1, (37.42228990140251, -122.0822035425683), (37.42228990140251, -122.0822035425683)),
-    ("togeojson/twopoints.kml", "kml", 2, (37.42228990140251, -122.0822035425683), (37.42228990140251, -120.0822035425683)),
+    ("togeojson/twopoints.kml", "kml", 2, (37.42228990140251, -122.0822035425683),
+     (37.42228990140251, -120.0822035425683)),
     ("togeojson/twopoints.expected.geojson", "geojson", 2, (37.42228990140251, -122.0822035425683),
      (37.42228990140251, -120.0822035425683)),
 ]

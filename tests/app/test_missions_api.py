@@ -44,7 +44,8 @@ def counts(c: TestClient) -> tuple[int, int]:
         con.close()
 
 
-def upload(c: TestClient, data: bytes, filename: str = "route.csv", name: str | None = None, path: str = "/api/missions"):
+def upload(c: TestClient, data: bytes, filename: str = "route.csv", name: str | None = None,
+           path: str = "/api/missions"):
     return c.post(path, files={"file": (filename, data, "text/csv")}, data={"name": name} if name else None)
 
 
@@ -118,8 +119,16 @@ def test_size_limits(tmp_path, monkeypatch):
         assert 2000 < len(body) < 2000 + 64 * 1024
         r = upload(c, body)
         assert r.status_code == 413 and "over the limit of 2000 bytes" in r.json()["detail"]["message"]
-        r = upload(c, body * 40)  # past the whole-request limit: refused before parsing
+        r = upload(c, body * 40)  # past the whole-request limit (Content-Length): refused before reading
         assert r.status_code == 413 and r.json()["detail"]
+
+        def chunked():  # no Content-Length: counted while streaming
+            yield b'--x\r\nContent-Disposition: form-data; name="file"; filename="a.csv"\r\n\r\n'
+            yield from (b"42.1,-77\n" for _ in range(20000))
+            yield b"\r\n--x--\r\n"
+
+        r = c.post("/api/missions", content=chunked(), headers={"content-type": "multipart/form-data; boundary=x"})
+        assert r.status_code == 413 and "request body over" in r.json()["detail"]
         assert counts(c) == (0, 0)
 
 

@@ -158,7 +158,8 @@ def test_rtcm_bytes_to_the_um982_are_not_commands():
 
     sb = SimBytes(Config(), seed=1)
     frame = encode_frame(bytes([0x43, 0x50]) + b"\n\x0a\x00" * 20)  # binary, with LF bytes inside
-    sb.write("um982", frame * 3 + b"MODE ROVER\r\n", 0.0)
+    sb.write("um982", frame * 2 + b"MODE ROVER\r\n" + frame[:10], 0.0)  # a frame split over writes
+    sb.write("um982", frame[10:], 0.01)
     replies = [i for _, i in sb.decode_until(0.05) if isinstance(i, CommandReply)]
     assert [r.command for r in replies] == ["MODE ROVER"]
-    assert sb.stats["binary_in"] > 0
+    assert sb.stats["rtcm_frames_in"] == 3

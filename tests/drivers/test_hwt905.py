@@ -178,9 +178,9 @@ def test_unknown_type_is_skipped_byte_by_byte():
 def test_angle_round_trip(roll, pitch, yaw, version):
     d = decode_frame(encode(ImuAngle(0.5, roll, pitch, yaw, version)), 0.5)
     lsb = 180 / 32768
-    assert abs(d.roll_deg - roll) <= lsb / 2 + 1e-12 or roll > 180 - lsb  # +180 clamps
     assert abs(d.pitch_deg - pitch) <= lsb / 2 + 1e-12
-    assert abs((d.yaw_deg - yaw + 180) % 360 - 180) <= lsb / 2 + 1e-9  # yaw wraps
+    for got, want in ((d.roll_deg, roll), (d.yaw_deg, yaw)):  # circular: +180 comes back as -180
+        assert abs((got - want + 180) % 360 - 180) <= lsb / 2 + 1e-9 and -180 <= got < 180
     assert d.version == version and d.t_s == 0.5
 
 

@@ -23,7 +23,7 @@ from drivers.ntrip_http import ChunkedDecoder, Credentials, NtripError, build_re
 from drivers.rtcm import RtcmFramer
 from nav.config import Ntrip
 
-TESTDATA = Path("/work/shared/testdata")
+TESTDATA = Path(__file__).resolve().parents[3] / "shared" / "testdata"
 USCL = (TESTDATA / "pyrtcm/pygpsdata-NTRIP-USCL00CHL0.log").read_bytes()
 BADCRC = (TESTDATA / "pyrtcm/pygpsdata-MIXED-RTCM3BADCRC.log").read_bytes()
 GPSD_RTCM = (TESTDATA / "gpsd/rtcm3.2.log").read_bytes()

@@ -183,8 +183,30 @@ def test_offsets_count_from_the_stream_start():
     assert dec.feed(b"noise\r\n$GNGGA,1*", 0.0) == []
     (err,) = dec.feed(b"00\r\n", 1.0)
     assert err.offset == 7 and "checksum" in err.error
-    overlong = Hwt905Decoder()
-    assert overlong.feed(b"", 0.0) == []
+    assert Hwt905Decoder().feed(b"", 0.0) == [] and Hwt905Decoder().flush(0.0) == []
     big = NmeaDecoder()
     (rec,) = big.feed(b"xx$" + b"A" * 2000, 0.0)
     assert rec.offset == 2 and "longer than 1024" in rec.error
+
+
+def _frame(kind: int, payload_hex: str) -> bytes:
+    head = bytes((0x55, kind)) + bytes.fromhex(payload_hex)
+    return head + bytes((sum(head) & 0xFF,))
+
+
+def test_hwt905_every_substitution_of_an_adversarial_stream():
+    # payloads full of header-like pairs (55 51/52/53) at every offset: after a corrupted frame
+    # a re-scan passes such a pair at each position. Without the confirmation rule (a frame
+    # that starts within 11 bytes after a dropped byte needs a valid successor) 36 of these
+    # 14025 substitutions produce a false frame; with it, none does.
+    raw = b"".join((
+        _frame(0x53, "5553555155525553"), _frame(0x51, "5355515552555355"), _frame(0x52, "0055535551555255"),
+        _frame(0x53, "5555555555555555"), _frame(0x51, "5553000000005552"),
+    ))
+    clean = messages(decode("hwt905", raw, len(raw)))
+    assert len(clean) == 5
+    for pos in range(len(raw)):
+        for delta in range(1, 256):
+            bad = bytearray(raw)
+            bad[pos] ^= delta
+            check_subsequence("hwt905", messages(decode("hwt905", bytes(bad), len(raw))), clean, delta, max_lost=2)

@@ -117,8 +117,8 @@ def test_socket_url():
 
     def serve():
         conn, _ = srv.accept()
-        conn.sendall(b"$GNGGA\r\n")
-        got.append(conn.recv(100))
+        got.append(conn.recv(100))  # answer after the request: pyserial's socket:// open
+        conn.sendall(b"$GNGGA\r\n")  # discards bytes that arrive before it returns
         conn.close()
 
     th = threading.Thread(target=serve, daemon=True)

@@ -96,3 +96,19 @@ def test_commissioning_summary(out):
     assert "1/4 passed" in part["text"] and "FAILED: heading forward" in part["text"]
     assert "not done: datum fixed, e_y sign" in part["text"]
     assert out["sum_all"]["allPassed"] is True and out["sum_all"]["tone"] == "good"
+
+
+@pytest.mark.parametrize("name", ["app.js", *sorted(p.name for p in (WEB / "js").glob("*.js"))])
+def test_every_page_module_parses(name):
+    path = WEB / name if name == "app.js" else WEB / "js" / name
+    res = subprocess.run([NODE, "--input-type=module", "--check"], input=path.read_text(encoding="utf-8"),
+                         capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, f"{name}: {res.stderr}"
+
+
+def test_modules_without_dom_work_load_in_node():
+    """Everything but the entry module must be importable without a DOM (no work at import time)."""
+    names = sorted(p.name for p in (WEB / "js").glob("*.js"))
+    code = "\n".join(f'await import("{(WEB / "js" / n).as_uri()}");' for n in names) + '\nconsole.log("ok");'
+    res = subprocess.run([NODE, "--input-type=module", "-e", code], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0 and res.stdout.strip() == "ok", res.stderr

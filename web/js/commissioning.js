@@ -96,6 +96,7 @@ export function initCommissioning(ctx) {
 
   on("#cm-yaw_left-begin", (c) => { st.yaw_left = { psi0: pose(c.status).psi }; });
   on("#cm-yaw_left-finish", (c) => {
+    if (!Number.isFinite(st.yaw_left.psi0)) return undefined;
     const psi1 = pose(c.status).psi;
     const d = wrapRad(psi1 - st.yaw_left.psi0);
     const passed = deg(d) >= YAW_MIN_TURN_DEG;
@@ -110,6 +111,7 @@ export function initCommissioning(ctx) {
   on("#cm-heading_forward-begin", (c) => { st.heading_forward = { p0: xy(c.status), samples: [] }; });
   on("#cm-heading_forward-finish", (c) => {
     const h = st.heading_forward;
+    if (!h.p0) return undefined;
     const p1 = xy(c.status);
     const dist = Math.hypot(p1[0] - h.p0[0], p1[1] - h.p0[1]);
     const course = courseYaw(h.p0, p1);
@@ -132,10 +134,11 @@ export function initCommissioning(ctx) {
   });
 
   on("#cm-ey_sign-mark-start", (c) => { st.ey_sign = { p0: xy(c.status) }; });
-  on("#cm-ey_sign-mark-end", (c) => { st.ey_sign.p1 = xy(c.status); });
-  on("#cm-ey_sign-left", (c) => { st.ey_sign.left = testEy(c.status); });
+  on("#cm-ey_sign-mark-end", (c) => { if (st.ey_sign.p0) st.ey_sign.p1 = xy(c.status); });
+  on("#cm-ey_sign-left", (c) => { if (st.ey_sign.p1) st.ey_sign.left = testEy(c.status); });
   on("#cm-ey_sign-right", (c) => {
     const e = st.ey_sign;
+    if (!e.p1 || !Number.isFinite(e.left)) return undefined;
     e.right = testEy(c.status);
     const okL = e.left > EY_MIN_M;
     const okR = e.right < -EY_MIN_M;
@@ -261,8 +264,8 @@ function render(ctx) {
     ? `ψ = ${deg(p.psi).toFixed(1)}° (ENU, counter-clockwise from east)` +
       (Number.isFinite(y.psi0) ? ` · Δψ since start = ${deg(wrapRad(p.psi - y.psi0)) >= 0 ? "+" : ""}${deg(wrapRad(p.psi - y.psi0)).toFixed(1)}°` : "")
     : "ψ: —";
-  gate($("#cm-yaw_left-begin"), $("#cm-yaw_left-reason"), base);
-  gate($("#cm-yaw_left-finish"), null, base || (Number.isFinite(y.psi0) ? "" : "Record the start yaw first."));
+  gateCard("#cm-yaw_left-reason", [["#cm-yaw_left-begin", base],
+    ["#cm-yaw_left-finish", base || (Number.isFinite(y.psi0) ? "" : "Next: record the start yaw.")]]);
 
   // heading_forward
   const hf = st.heading_forward;
@@ -276,10 +279,9 @@ function render(ctx) {
     }
   }
   $("#cm-heading_forward-live").textContent = hfText;
-  gate($("#cm-heading_forward-begin"), $("#cm-heading_forward-reason"), base);
-  let hfWhy = base || (hf.p0 ? "" : "Record the start point first.");
+  let hfWhy = base || (hf.p0 ? "" : "Next: record the start point.");
   if (!hfWhy && finite(p.x, p.y) && Math.hypot(p.x - hf.p0[0], p.y - hf.p0[1]) < FORWARD_MIN_M) hfWhy = `Drive forward at least ${FORWARD_MIN_M} m.`;
-  gate($("#cm-heading_forward-finish"), null, hfWhy);
+  gateCard("#cm-heading_forward-reason", [["#cm-heading_forward-begin", base], ["#cm-heading_forward-finish", hfWhy]]);
 
   // datum_fixed
   const d = st.datum_fixed;
@@ -296,15 +298,23 @@ function render(ctx) {
   if (e.p0 && e.p1) eText = `e_y to the test line = ${eyText(testEy(s))}${Number.isFinite(e.left) ? ` · left reading ${eyText(e.left)}` : ""}`;
   const serverEy = s && s.run_id != null && s.errors && Number.isFinite(s.errors.e_y) ? ` · server e_y (active run) ${eyText(s.errors.e_y)}` : "";
   $("#cm-ey_sign-live").textContent = eText + serverEy;
-  gate($("#cm-ey_sign-mark-start"), $("#cm-ey_sign-reason"), base);
-  let endWhy = base || (e.p0 ? "" : "Mark the line start first.");
+  let endWhy = base || (e.p0 ? "" : "Next: mark the line start.");
   if (!endWhy && finite(p.x, p.y) && Math.hypot(p.x - e.p0[0], p.y - e.p0[1]) < LINE_MIN_M) endWhy = `Drive forward at least ${LINE_MIN_M} m.`;
-  gate($("#cm-ey_sign-mark-end"), null, endWhy);
-  gate($("#cm-ey_sign-left"), null, base || (e.p1 ? "" : "Mark the test line first."));
-  gate($("#cm-ey_sign-right"), null, base || (Number.isFinite(e.left) ? "" : "Record the left side first."));
+  gateCard("#cm-ey_sign-reason", [["#cm-ey_sign-mark-start", base], ["#cm-ey_sign-mark-end", endWhy],
+    ["#cm-ey_sign-left", base || (e.p1 ? "" : "Then put the robot left of the line and record it.")],
+    ["#cm-ey_sign-right", base || (Number.isFinite(e.left) ? "" : "Then the right side.")]]);
   const simWhy = blocker(ctx, { needValid: false }) || (finite(p.x, p.y, p.psi) ? "" : "No pose.");
   for (const id of ["#cm-sim-turn-left", "#cm-sim-forward"]) gate($(id), null, simWhy);
   for (const id of ["#cm-sim-left", "#cm-sim-right"]) gate($(id), null, simWhy || (e.p1 ? "" : "Mark the test line first."));
+}
+
+/** Gate the step buttons of one card; its reason line shows the first thing in the way. */
+function gateCard(reasonId, steps) {
+  for (const [id, why] of steps) gate($(id), null, why);
+  const first = steps.map(([, why]) => why).find(Boolean) || "";
+  const el = $(reasonId);
+  el.textContent = first;
+  el.hidden = !first;
 }
 
 function fmtDatum(dt) {

@@ -14,7 +14,11 @@ export function initMissions(ctx) {
 
   fileInput.addEventListener("change", () => {
     const file = fileInput.files && fileInput.files[0];
-    if (file && !nameInput.value) nameInput.value = file.name.replace(/\.[^.]+$/, "");
+    // fill the name from the file unless the operator typed one
+    if (file && (!nameInput.value || nameInput.value === nameInput.dataset.auto)) {
+      nameInput.value = file.name.replace(/\.[^.]+$/, "");
+      nameInput.dataset.auto = nameInput.value;
+    }
     validate(ctx);
   });
   saveBtn.addEventListener("click", () => busy(saveBtn, () => save(ctx)));
@@ -50,6 +54,7 @@ async function validate(ctx) {
   const errList = $("#preview-errors");
   errList.replaceChildren();
   $("#preview-summary").textContent = file ? "Checking the file…" : "";
+  $("#preview-notes").replaceChildren();
   $("#preview-segments").replaceChildren();
   box.dataset.result = "pending";
   gateSave(ctx);
@@ -57,13 +62,18 @@ async function validate(ctx) {
   box.hidden = false;
   try {
     const res = await api.validateMission(file, $("#mission-name").value.trim());
-    preview = { waypoints: res.waypoints || [], segments: res.segments || [], length_m: res.length_m, errors: res.errors || [] };
+    const errors = res.errors || [];
+    if (res.valid === false && !errors.length) errors.push({ message: "the file was not accepted" });
+    preview = { waypoints: res.waypoints || [], segments: res.segments || [], length_m: res.length_m,
+      errors, notes: res.notes || [] };
   } catch (err) {
-    // a 4xx naming the line: {"detail": {"line", "message"}} or {"detail": "..."}
+    // a 4xx: {"detail": {"message", "line", "field", "errors": [...]}} or {"detail": "..."}
     const d = err.detail && typeof err.detail === "object" && !Array.isArray(err.detail) ? err.detail : null;
-    preview = { waypoints: [], segments: [], length_m: null,
-      errors: [d ? { line: d.line, field: d.field, message: d.message ?? describeDetail(d) } : { message: err.message }] };
-    if (err.unreachable || err.unauthorized) preview.transient = true;
+    let errors;
+    if (d && Array.isArray(d.errors) && d.errors.length) errors = d.errors;
+    else if (d) errors = [{ line: d.line, field: d.field, message: d.message ?? describeDetail(d) }];
+    else errors = [{ message: err.message }];
+    preview = { waypoints: [], segments: [], length_m: null, errors, notes: [] };
   }
   renderPreview(preview);
   gateSave(ctx);
@@ -85,6 +95,7 @@ function renderPreview(p) {
     ? `Not valid: ${p.errors.length} error${p.errors.length > 1 ? "s" : ""}. Nothing was stored.`
     : `Valid: ${p.waypoints.length} waypoints, ${n} segment${n === 1 ? "" : "s"}` +
       `${Number.isFinite(p.length_m) ? `, ${p.length_m.toFixed(1)} m` : ""}${parts.length ? ` (${parts.join(", ")})` : ""}. Not saved yet.`;
+  $("#preview-notes").replaceChildren(...(p.notes || []).map((n) => h("li", {}, n)));
   $("#preview-segments").replaceChildren(...p.segments.map((s, i) => h("tr", {},
     h("td", {}, String(i + 1)), h("td", {}, Number.isFinite(s.length_m) ? s.length_m.toFixed(2) : "—"),
     h("td", { "data-class": s.class }, String(s.class || "—").toUpperCase()))));

@@ -77,6 +77,8 @@ export function startStatus(ctx) {
       ws = null;
       setConnected(false);
       if (WS_UNAUTHORIZED.has(ev.code)) { ctx.emit("unauthorized"); return; }
+      // a refused handshake looks like any other drop (1006): ask once whether the session ended
+      if (attempt === 2) api.me().catch((err) => { if (err.unauthorized) { stopped = true; ctx.emit("unauthorized"); } });
       schedule();
     };
     sock.onerror = () => { /* onclose follows and reconnects */ };
@@ -115,7 +117,7 @@ export function startStatus(ctx) {
     .catch(() => {});
   connect();
   renderBanner();
-  return { reconnect: connect, stop() { stopped = true; if (ws) ws.close(); } };
+  return { reconnect() { stopped = false; attempt = 0; connect(); }, stop() { stopped = true; if (ws) ws.close(); } };
 }
 
 /** "segment k of n" text; k = 0 is the approach to the first waypoint (CONTRACT.md Sec. 3). */

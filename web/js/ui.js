@@ -46,7 +46,8 @@ export function createContext() {
 /** Enable a button, or disable it and say why in its reason line (no hover-only tooltips:
  *  on a phone the reason must be visible text). `reason` null/"" enables. */
 export function gate(button, reasonEl, reason) {
-  button.disabled = Boolean(reason);
+  button.dataset.gated = reason ? "1" : "";
+  if (button.getAttribute("aria-busy") !== "true") button.disabled = Boolean(reason);
   if (reason) button.setAttribute("aria-describedby", reasonEl ? reasonEl.id : "");
   else button.removeAttribute("aria-describedby");
   if (reasonEl) {
@@ -89,6 +90,7 @@ export function toast(message, kind = "info") {
 /** Run an async action from a button: disable it meanwhile, report errors as a toast. */
 export async function busy(button, fn) {
   const was = button.disabled;
+  if (button.getAttribute("aria-busy") === "true") return undefined; // no double submit
   button.disabled = true;
   button.setAttribute("aria-busy", "true");
   try {
@@ -98,7 +100,8 @@ export async function busy(button, fn) {
     return undefined;
   } finally {
     button.removeAttribute("aria-busy");
-    button.disabled = was;
+    // a gate() during the action knows better than the state before it
+    button.disabled = "gated" in button.dataset ? button.dataset.gated === "1" : was;
   }
 }
 

@@ -1,0 +1,145 @@
+"""The runtime's clocks and the rate keeper of the 10 Hz control cycle.
+
+DESIGN.md "One pipeline, two clocks": ``rownav serve`` runs the pipeline on the monotonic clock;
+``--sim-rate K`` runs the simulated world *and* the control loop on a scaled clock on which
+simulated time passes K times faster than wall time. Every component of the appliance (device
+readers' arrival stamps, the loop, the bridge watchdog, the mux timeouts, NTRIP back-off) reads
+the same clock object, so all their timeouts are in the same (simulated) seconds.
+
+:class:`RateKeeper` is openpilot's Ratekeeper idea: deadlines are absolute, ``t0 + k * period``,
+so the loop never drifts (sleeping "one period" after the work would add the work's duration to
+every period). A cycle that starts more than one period late skips the missed deadlines (no
+burst of catch-up cycles that would all see the same sensor data) and counts each as an
+overrun. It reports the measured periods (p50/p99 over a sliding window) in milliseconds of the
+loop's clock, and the work time per cycle in wall milliseconds.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections import deque
+from typing import Protocol
+
+
+class Clock(Protocol):
+    rate: float  # clock seconds per wall second
+
+    def now(self) -> float: ...
+
+    def wait(self, dt_s: float, stop: threading.Event | None = None) -> bool:
+        """Sleep ``dt_s`` clock seconds (less if ``stop`` is set); True when stopped."""
+
+
+class MonotonicClock:
+    """The hardware clock: ``time.monotonic()`` seconds."""
+
+    rate = 1.0
+
+    def now(self) -> float:
+        return time.monotonic()
+
+    def wait(self, dt_s: float, stop: threading.Event | None = None) -> bool:
+        return _wait(max(0.0, dt_s), stop)
+
+
+class ScaledClock:
+    """Simulation time: starts at ``t0_s`` and runs ``rate`` times faster than the wall clock."""
+
+    def __init__(self, rate: float = 1.0, t0_s: float = 0.0):
+        if not (math.isfinite(rate) and rate > 0):
+            raise ValueError(f"sim rate must be a positive number, got {rate!r}")
+        self.rate = float(rate)
+        self._t0_s = float(t0_s)
+        self._m0 = time.monotonic()
+
+    def now(self) -> float:
+        return self._t0_s + self.rate * (time.monotonic() - self._m0)
+
+    def wait(self, dt_s: float, stop: threading.Event | None = None) -> bool:
+        return _wait(max(0.0, dt_s) / self.rate, stop)
+
+
+def _wait(wall_s: float, stop: threading.Event | None) -> bool:
+    if stop is None:
+        if wall_s > 0:
+            time.sleep(wall_s)
+        return False
+    return stop.wait(wall_s) if wall_s > 0 else stop.is_set()
+
+
+def percentile(values, q: float) -> float | None:
+    """Linear-interpolation percentile (numpy's default) of a small sequence; None when empty."""
+    xs = sorted(values)
+    if not xs:
+        return None
+    pos = (len(xs) - 1) * q / 100.0
+    lo = math.floor(pos)
+    hi = min(lo + 1, len(xs) - 1)
+    return xs[lo] + (xs[hi] - xs[lo]) * (pos - lo)
+
+
+class RateKeeper:
+    """Absolute-deadline scheduler for one periodic loop on ``clock``."""
+
+    def __init__(self, clock: Clock, period_s: float, window: int = 600):
+        if not (period_s > 0):
+            raise ValueError(f"period must be positive, got {period_s!r}")
+        self.clock = clock
+        self.period_s = float(period_s)
+        self._next_s = clock.now()
+        self._last_start_s: float | None = None
+        self._work_start_wall: float | None = None
+        self._periods_ms: deque[float] = deque(maxlen=window)
+        self._work_ms: deque[float] = deque(maxlen=window)
+        self.cycles = 0
+        self.overruns = 0
+        self.lag_ms = 0.0
+        self._lock = threading.Lock()
+
+    def wait(self, stop: threading.Event | None = None) -> float | None:
+        """End the current cycle, sleep until the next deadline; returns the cycle's start time
+        on the clock (None when ``stop`` was set while waiting)."""
+        clock = self.clock
+        if self._work_start_wall is not None:
+            work_ms = (time.perf_counter() - self._work_start_wall) * 1000.0
+            with self._lock:
+                self._work_ms.append(work_ms)
+        remaining = self._next_s - clock.now()
+        if remaining > 0 and clock.wait(remaining, stop):
+            return None
+        if stop is not None and stop.is_set():
+            return None
+        now = clock.now()
+        late = now - self._next_s
+        if late > self.period_s:  # missed whole deadlines: skip them, stay on the grid
+            skipped = math.floor(late / self.period_s)
+            self._next_s += skipped * self.period_s
+            with self._lock:
+                self.overruns += skipped
+        self._next_s += self.period_s
+        with self._lock:
+            if self._last_start_s is not None:
+                self._periods_ms.append((now - self._last_start_s) * 1000.0)
+            self.lag_ms = max(0.0, late) * 1000.0
+            self.cycles += 1
+        self._last_start_s = now
+        self._work_start_wall = time.perf_counter()
+        return now
+
+    def stats(self) -> dict:
+        """``period_ms_p50``/``p99`` (clock ms), ``overruns``, ``work_ms_p50``/``p99`` (wall ms)."""
+        with self._lock:
+            periods = list(self._periods_ms)
+            work = list(self._work_ms)
+            out = {"cycles": self.cycles, "overruns": self.overruns, "lag_ms": self.lag_ms}
+        out.update({
+            "period_ms_p50": percentile(periods, 50),
+            "period_ms_p99": percentile(periods, 99),
+            "work_ms_p50": percentile(work, 50),
+            "work_ms_p99": percentile(work, 99),
+            "target_period_ms": self.period_s * 1000.0,
+            "rate": self.clock.rate,
+        })
+        return out
