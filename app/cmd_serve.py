@@ -33,8 +33,17 @@ def effective_config(args: Any) -> Config:
 
 
 def build_runtime(cfg: Config, args: Any) -> Any:
-    """The control-loop runtime for ``app.state.runtime`` (added with the runtime; None for now)."""
-    return None
+    """The control-loop runtime for ``app.state.runtime``: hardware ports, or ``--sim`` at ``--sim-rate``.
+
+    Nothing starts here; the app's lifespan calls ``runtime.start()`` after the migrations.
+    """
+    from app.runtime import Runtime
+
+    rate = float(getattr(args, "sim_rate", 1.0) or 1.0)
+    if not (rate > 0 and rate <= 1000):
+        raise ConfigError(f"--sim-rate must be a number in (0, 1000], got {rate}")
+    return Runtime(cfg, cfg.server.db_path, sim=bool(getattr(args, "sim", False)), sim_rate=rate,
+                   viewer_port=cfg.server.viewer_port)
 
 
 def run(args: Any) -> int:
@@ -63,7 +72,12 @@ def run(args: Any) -> int:
     elif token is None:
         print("rownav: operator token was shown at first start (stored hashed); lost it? start with "
               f"{ENV_VAR}=<a long secret> to set one", flush=True)
-    app = create_app(cfg, db_path, runtime=build_runtime(cfg, args))
+    try:
+        runtime = build_runtime(cfg, args)
+    except ConfigError as exc:
+        print(f"rownav serve: {exc}", file=sys.stderr)
+        return 2
+    app = create_app(cfg, db_path, runtime=runtime)
     app.state.sim = bool(getattr(args, "sim", False))
     app.state.sim_rate = float(getattr(args, "sim_rate", 1.0) or 1.0)
     app.state.viewer_port = cfg.server.viewer_port

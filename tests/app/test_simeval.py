@@ -14,8 +14,9 @@ import pytest
 
 from app.cli import main
 from app.cmd_simeval import task_seed
-from app.simrun import simulate_run
+from app.simrun import simulate_run, to_rows
 from nav.config import Config
+from nav.metrics import records_metrics
 
 ROUTE = Path(__file__).resolve().parents[3] / "shared" / "routes" / "vineyard-199m.csv"
 CONTRACT_STATS = ("mae", "rmse", "p95", "max", "true_mae", "noise_floor_mae")
@@ -161,6 +162,11 @@ def test_ground_truth_bookkeeping_without_gnss_noise():
     assert res.noise_floor_mae < 2e-5
     assert np.max(np.abs(log["e_y"][ok] - log["true_e_y"][ok])) < 5e-4
     assert res.true_mae == pytest.approx(res.metrics.mae, abs=2e-5)
+    # the log's rows give the same run metrics through nav.metrics' record path
+    rows = to_rows(log)
+    assert set(rows[0]) >= {"t", "phase", "controller", "segment", "x", "y", "psi", "e_y", "e_psi", "along",
+                            "v_cmd", "w_cmd", "valid", "true_x", "true_y", "true_e_y"}
+    assert records_metrics(rows) == res.metrics
     # the start pose is behind w1 by 2-3 m, 0.3-0.5 m to the side, heading within 1-4 deg of the row's
     x, y, psi = res.start_pose
     assert 2.0 <= -y <= 3.0 and 0.3 <= abs(x) <= 0.5  # the row runs north from w1 = origin
