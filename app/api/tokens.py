@@ -51,6 +51,8 @@ def list_tokens(session: SessionDep, user: OperatorDep) -> list[TokenOut]:
 
 @router.post("", status_code=status.HTTP_201_CREATED)
 def create_token(body: TokenIn, request: Request, user: OperatorDep) -> TokenCreated:
+    if body.label.strip() in (auth.ENV_LABEL, auth.INITIAL_LABEL):
+        raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, detail=f"label {body.label!r} is reserved")
     row, token = auth.create_token(request.app.state.sessions, body.role, body.label)
     return TokenCreated(**_out(row, user).model_dump(), token=token)
 

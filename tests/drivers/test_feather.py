@@ -92,3 +92,32 @@ def test_non_feedback_lines_are_skipped_and_bad_feedback_named():
         decode_feedback("fb,AUTO_ACTIVE,x,0.5", 0.0)
     with pytest.raises(DecodeError, match="not finite"):
         decode_feedback("fb,AUTO_ACTIVE,0.5,inf", 0.0)
+
+
+def test_feather_decoder_stream_split_errors_and_overlong():
+    from drivers.feather import FeatherDecoder
+    from drivers.streams import DecodeErrorRecord
+
+    d = FeatherDecoder()
+    assert d.feed(b"fb,AUTO_AC", 1.0) == []
+    out = d.feed(b"TIVE,0.5,0.1\r\nlog,x\r\nfb,AUTO_ACTIVE,zz,0\r\n5,0.2,0.0\n", 2.0)
+    assert [type(x).__name__ for x in out] == ["FeatherFeedback", "DecodeErrorRecord", "FeatherFeedback"]
+    assert out[0].t_s == 2.0 and out[0].v_mps == 0.5 and out[2].chassis_state == "AUTO_ACTIVE"
+    # offset of the bad line: "fb,AUTO_AC" (10) + "TIVE,0.5,0.1\r\n" (14) + "log,x\r\n" (7) = 31
+    assert out[1].offset == 31 and "field v is not a number" in out[1].error
+    # an overlong line is one error, and its tail is not decoded as a line of its own
+    out = d.feed(b"x" * 100, 3.0) + d.feed(b"y" * 100 + b",5,0.1,0.1\n" + b"fb,ESTOPPED,0,0\n", 3.0)
+    assert len(out) == 2 and isinstance(out[0], DecodeErrorRecord) and "longer than 128" in out[0].error
+    assert out[1].chassis_state == "ESTOPPED"
+    assert d.stats() == {"format": "feather", "bytes_in": d.bytes_in, "messages": 3, "errors": 2, "ignored": 1}
+
+
+def test_feather_decoder_never_raises_on_garbage():
+    import random
+
+    from drivers.feather import FeatherDecoder
+
+    rng = random.Random(7)
+    d = FeatherDecoder()
+    for _ in range(300):
+        d.feed(bytes(rng.randrange(256) for _ in range(rng.randrange(1, 80))), 0.0)

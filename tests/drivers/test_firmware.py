@@ -276,3 +276,22 @@ def test_code_py_commands_feedback_and_watchdog(monkeypatch):
     tx = console.tx.decode()
     assert "fb,AUTO_ACTIVE,0.482,0.100\r\n" in tx
     assert "log,serial command watchdog triggered; sending stop\r\n" in tx
+
+
+ALLOWED_FW_IMPORTS = {"canio", "usb_cdc", "board", "digitalio", "time", "struct", "supervisor", "rownav_fw"}
+
+
+@pytest.mark.parametrize("name", ["code.py", "rownav_fw.py"])
+def test_firmware_uses_only_circuitpython_modules_and_syntax(name):
+    import ast
+
+    tree = ast.parse((FW_DIR / name).read_text())
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            assert {a.name for a in node.names} <= ALLOWED_FW_IMPORTS, ast.dump(node)
+        elif isinstance(node, ast.ImportFrom):
+            raise AssertionError(f"{name}: 'from ... import' of {node.module}")
+        elif isinstance(node, (ast.AnnAssign,)) or (isinstance(node, ast.arg) and node.annotation is not None):
+            raise AssertionError(f"{name}: type annotations are not for the board")
+        elif isinstance(node, ast.FunctionDef):
+            assert node.returns is None, f"{name}: return annotation on {node.name}"
