@@ -147,6 +147,8 @@ def wait_ready(base: str, token: str, proc: subprocess.Popen, timeout_s: float =
                         if loop.get("period_ms_p50") is not None:
                             return st
                         last = "GET /api/status has no loop period statistics yet"
+                    elif r.status_code == 404:  # routes exist from the start: this one never will
+                        raise BenchLoopError("this server has no GET /api/status (the runtime is not wired)")
                     else:
                         last = f"GET /api/status answered {r.status_code}"
             except httpx.HTTPError as exc:

@@ -193,3 +193,17 @@ class Token(SQLModel, table=True):
     label: str = Field(default="", max_length=200)
     created_at: datetime = _utc_field()
     last_used: datetime | None = _utc_field(nullable=True)
+
+
+class CommissioningCheck(SQLModel, table=True):
+    """One recorded commissioning check (paper "Implementation and Reuse Guidance": yaw sign,
+    heading vs travel, fixed datum, e_y sign), newest last; added by migration 0002."""
+
+    __tablename__ = "commissioning_checks"
+
+    id: int | None = Field(default=None, primary_key=True)
+    check_name: str = Field(max_length=40, index=True, description="yaw_left, heading_forward, datum_fixed, ey_sign, ...")
+    passed: bool
+    readings: dict = Field(default_factory=dict, sa_type=JSON)
+    recorded_at: datetime = _utc_field()
+    recorded_by: str = Field(default="", max_length=200, description="label of the operator token")

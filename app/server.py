@@ -35,6 +35,7 @@ from starlette.staticfiles import StaticFiles
 from app import auth
 from app.api import auth as auth_routes
 from app.api import health, missions, tokens
+from app.api import command, commissioning, runs, sim, status, teleop
 from app.db import make_engine, session_factory, upgrade
 from app.models import ACTIVE_RUN_STATES, Run, RunEvent, utcnow
 from app.version import VERSION
@@ -68,7 +69,7 @@ def interrupt_stale_runs(sessions: Any) -> list[int]:
         for run in runs:
             t_s = (utcnow() - run.started_at).total_seconds()
             s.add(RunEvent(run_id=run.id, t=t_s, from_state=run.state, to_state="interrupted",
-                           reason="the process stopped during the run"))
+                           reason="process_restart"))
             run.state = "interrupted"
         return [r.id for r in runs]
 
@@ -176,7 +177,7 @@ def create_app(cfg: Config, db_path: str, runtime: Any = None, *, web_dir: Path 
     app.add_exception_handler(OperationalError, _db_busy)
     app.add_exception_handler(Exception, _unexpected)
     app.add_middleware(BodyLimit, max_bytes=cfg.server.max_upload_bytes + _MULTIPART_SLACK_BYTES)
-    for module in (health, auth_routes, tokens, missions):
+    for module in (health, auth_routes, tokens, missions, runs, status, teleop, command, sim, commissioning):
         app.include_router(module.router)
     _install_web(app, web_dir or WEB_DIR)
     return app

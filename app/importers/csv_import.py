@@ -15,14 +15,14 @@ from __future__ import annotations
 import csv
 import io
 
-from app.importers.common import ImportLimits, ParsedMission, RawPoint, check_size, decode_text, validate_points
+from app.importers.common import (MAX_PROBLEMS, ImportLimits, ParsedMission, RawPoint, check_size, decode_text,
+                                  validate_points)
 from app.importers.errors import MissionFormatError, Problem
 
 LAT_NAMES = ("latitude", "lat")
 LON_NAMES = ("longitude", "lon", "lng")
 SPEED_NAMES = ("speed", "speed_mps")
 CONTROLLER_NAMES = ("controller",)
-_MAX_PROBLEMS = 20
 
 
 def _delimiter(header_line: str) -> str:
@@ -76,7 +76,7 @@ def parse_csv(data: bytes, limits: ImportLimits) -> ParsedMission:
                 continue
             if len(row) != len(header):
                 problems.append(Problem(f"{len(row)} fields, the header (line {header_line}) has {len(header)}", line))
-                if len(problems) >= _MAX_PROBLEMS:
+                if len(problems) >= MAX_PROBLEMS:
                     break
                 continue
             cols = [c.strip() for c in row]

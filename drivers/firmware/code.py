@@ -52,6 +52,15 @@ def can_bus():
     return can, listener
 
 
+def status_led():
+    # The red LED (D13) is lit while a fresh command is driving; dark while the watchdog holds zero.
+    if not hasattr(board, "LED"):
+        return None
+    led = digitalio.DigitalInOut(board.LED)
+    led.switch_to_output(False)
+    return led
+
+
 def write_lines(port, lines):
     for line in lines:
         try:
@@ -68,6 +77,7 @@ def main(clock_ms=now_ms, iterations=None):
         supervisor.disable_autoreload()
     port = serial_port()
     can, listener = can_bus()
+    led = status_led()
     fw = rownav_fw.Firmware(clock_ms())
     write_lines(port, ["log,rownav feather firmware ready"])
     count = 0
@@ -94,6 +104,8 @@ def main(clock_ms=now_ms, iterations=None):
             except Exception:  # bus-off or full mailbox: auto_restart recovers; next frame in 50 ms
                 pass
         write_lines(port, lines)
+        if led is not None:
+            led.value = not fw.watchdog_tripped
 
 
 if __name__ == "__main__":

@@ -221,3 +221,5 @@ def test_token_management(client):
     assert client.delete(f"/api/tokens/{viewer_id}", headers=bearer(OPERATOR)).status_code == 404
     r = client.delete(f"/api/tokens/{listed[0]['id']}", headers=bearer(OPERATOR))
     assert r.status_code == 409 and "last operator" in r.json()["detail"]
+    r = client.post("/api/tokens", json={"role": "operator", "label": "from ROWNAV_TOKEN"}, headers=bearer(OPERATOR))
+    assert r.status_code == 422 and "reserved" in r.json()["detail"]

@@ -164,13 +164,13 @@ def test_rownav_db_upgrade_command(tmp_path, capsys):
     assert db_run(Args) == 2
 
 
-REVISION_0002 = '''
+EXTRA_REVISION = '''
 """test-only: rebuild the parent table 'missions' (batch copy) and add a column."""
 import sqlalchemy as sa
 from alembic import op
 
-revision = "0002"
-down_revision = "0001"
+revision = "test_batch_rebuild"
+down_revision = "{head}"
 branch_labels = None
 depends_on = None
 
@@ -193,16 +193,17 @@ def test_batch_rebuild_of_a_parent_table_keeps_the_children(tmp_path):
 
     scripts = tmp_path / "migrations"
     shutil.copytree(db.migrations_dir(), scripts, ignore=shutil.ignore_patterns("__pycache__"))
-    (scripts / "versions" / "0002_test.py").write_text(REVISION_0002)
+    head = db.head_revision()
+    (scripts / "versions" / "test_batch_rebuild.py").write_text(EXTRA_REVISION.replace("{head}", head))
     path = tmp_path / "b.db"
-    db.upgrade(path, script_location=scripts, revision="0001")
+    db.upgrade(path, script_location=scripts, revision=head)
     engine = db.make_engine(path)
     written = fill_every_table(engine)
     engine.dispose()
 
     result = db.upgrade(path, script_location=scripts)
-    assert (result.from_revision, result.to_revision) == ("0001", "0002")
-    assert Path(result.backup_path).name == "b.db.bak-0001"
+    assert (result.from_revision, result.to_revision) == (head, "test_batch_rebuild")
+    assert Path(result.backup_path).name == f"b.db.bak-{head}"
     con = sqlite3.connect(path)
     assert con.execute("SELECT COUNT(*) FROM waypoints").fetchone()[0] == len(written["waypoints"])
     assert con.execute("SELECT COUNT(*) FROM runs").fetchone()[0] == len(written["runs"])

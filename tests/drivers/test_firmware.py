@@ -196,7 +196,7 @@ def install_standins(monkeypatch):
 
     canio.CAN, canio.Message, canio.Match = FakeCAN, Message, Match
     board = types.ModuleType("board")
-    board.CAN_RX, board.CAN_TX, board.CAN_STANDBY, board.BOOST_ENABLE = "RX", "TX", "STBY", "BOOST"
+    board.CAN_RX, board.CAN_TX, board.CAN_STANDBY, board.BOOST_ENABLE, board.LED = "RX", "TX", "STBY", "BOOST", "LED"
     digitalio = types.ModuleType("digitalio")
     pins = {}
 
@@ -206,6 +206,14 @@ def install_standins(monkeypatch):
 
         def switch_to_output(self, value=False):
             pins[self.pin] = value
+
+        @property
+        def value(self):
+            return pins[self.pin]
+
+        @value.setter
+        def value(self, v):
+            pins[self.pin] = v
 
     digitalio.DigitalInOut = DigitalInOut
     usb_cdc = types.ModuleType("usb_cdc")
@@ -239,7 +247,7 @@ def test_code_py_end_to_end_with_standins(monkeypatch):
     code.main(clock_ms=clock, iterations=21)  # t = 0 .. 200 ms
     can = FakeCAN.last
     assert can.baudrate == 250000 and can.matches[0].id == 0x18E
-    assert pins == {"STBY": False, "BOOST": True}
+    assert pins == {"STBY": False, "BOOST": True, "LED": False}  # LED dark: no command yet
     assert supervisor.runtime.autoreload is False and console.write_timeout == 0
     assert [i for i, _ in can.sent] == [0x20E] * 5  # 0, 50, 100, 150, 200
     assert all(d == bytes.fromhex("0500000000000000") for _, d in can.sent)
@@ -247,7 +255,7 @@ def test_code_py_end_to_end_with_standins(monkeypatch):
 
 
 def test_code_py_commands_feedback_and_watchdog(monkeypatch):
-    console, _, _ = install_standins(monkeypatch)
+    console, _, pins = install_standins(monkeypatch)
     code = load_code_py()
     now = {"ms": 0}
     script = {}  # ms -> action
@@ -262,6 +270,8 @@ def test_code_py_commands_feedback_and_watchdog(monkeypatch):
     script[100] = lambda: console.rx.extend(b"0.5,0.1\n")
     msg_cls = sys.modules["canio"].Message
     script[300] = lambda: FakeCAN.last.inbox.append(msg_cls(0x18E, bytes.fromhex("05E2016400000000")))
+    led_at = {}
+    script[500] = lambda: led_at.setdefault(500, pins["LED"])  # the LED as set after the 490 ms pass
     code.main(clock_ms=clock, iterations=120)  # 10 .. 1200 ms
     sent = FakeCAN.last.sent
     vw = [struct.unpack("<BhhBBx", d)[1:3] for _, d in sent]
@@ -276,6 +286,7 @@ def test_code_py_commands_feedback_and_watchdog(monkeypatch):
     tx = console.tx.decode()
     assert "fb,AUTO_ACTIVE,0.482,0.100\r\n" in tx
     assert "log,serial command watchdog triggered; sending stop\r\n" in tx
+    assert led_at == {500: True} and pins["LED"] is False  # lit while driving, dark after the watchdog
 
 
 ALLOWED_FW_IMPORTS = {"canio", "usb_cdc", "board", "digitalio", "time", "struct", "supervisor", "rownav_fw"}
