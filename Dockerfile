@@ -14,7 +14,8 @@ COPY nav ./nav
 COPY drivers ./drivers
 COPY migrations ./migrations
 COPY web ./web
-RUN pip install --no-cache-dir .
+# Editable install: the page (web/) and the migrations are found next to the code.
+RUN pip install --no-cache-dir -e .
 
 VOLUME ["/var/lib/rownav"]
 EXPOSE 8000 8080
