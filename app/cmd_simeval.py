@@ -180,6 +180,7 @@ def summarise(controller: str, localization: str, runs: list[RunResult], paper: 
         "nmpc_solve_ms": _quantiles(solves),
         "nmpc_solves": int(solves.size),
         "nmpc_deadline_hits": int(sum(r.nmpc_deadline_hits for r in runs)),
+        "nmpc_over_deadline": int(sum(r.nmpc_over_deadline for r in runs)),
         "end_phases": _count(r.final_phase for r in runs),
         "decode_errors": int(sum(r.decode_errors for r in runs)),
         "sim_s": float(sum(r.sim_s for r in runs)),
@@ -236,12 +237,13 @@ def format_table(doc: dict) -> str:
     lines.append("Where the error is: MAE of the post-acquisition samples by segment class (eq. hybrid), and all three")
     lines.append("statistics without the in-place alignment turns (phase 'tracking' only):")
     sub = [["Controller", "Localization", "MAE L>=15 m", "3<L<15 m", "L<=3 m", "tracking MAE", "tracking P95",
-            "tracking max", "decode errors", "end phases"]]
+            "tracking max", "NMPC solves > deadline", "decode errors", "end phases"]]
     for c in doc["conditions"]:
         sub.append([CONTROLLER_LABELS.get(c["controller"], c["controller"]),
                     LOCALIZATION_LABELS.get(c["localization"], c["localization"]),
                     *(_ms(c["class_mae"][k]) for k in SEGMENT_CLASSES),
-                    *(_ms(c["tracking_only"][k]) for k in ("mae", "p95", "max")), str(c["decode_errors"]),
+                    *(_ms(c["tracking_only"][k]) for k in ("mae", "p95", "max")),
+                    f"{c['nmpc_over_deadline']}/{c['nmpc_solves']}" if c["nmpc_solves"] else "-", str(c["decode_errors"]),
                     ",".join(f"{k}:{v}" for k, v in sorted(c["end_phases"].items()))])
     w2 = [max(len(r[i]) for r in sub) for i in range(len(sub[0]))]
     for k, r in enumerate(sub):

@@ -22,6 +22,14 @@ at rest, so each run starts with the paper's acquisition manoeuvre. ``start_pose
 follower has finished, aborted or paused (a pause needs an operator), or at the time limit
 route length / (min_speed_ratio v_ref) + ``sim.run.time_limit_margin_s``.
 
+NMPC deadline: on the robot a solve that overruns ``control.nmpc.deadline_ms`` (50 ms, wall
+clock) is cut short and a fallback applies. On the virtual clock nothing waits for a solve, and
+a wall-clock deadline would make a run depend on how busy the host is (a descheduled worker, or
+a vCPU the hypervisor took away, trips it: seen at 35-94 ms on a loaded 2-core VM) rather than
+on its seed. So by default (``sim.run.nmpc_wall_deadline = False``) the deadline is lifted for
+the run and the solves that took longer than it are counted (``nmpc_over_deadline``); the
+reported solve times stay wall-clock milliseconds of this host.
+
 Ground truth (SIM.md): the true pose of the chassis reference point is sampled at every control
 tick and interpolated to each recorded state's fix epoch (its stamp minus the GNSS latency), then
 expressed in the front end's own ENU frame (the datum's projection) so that recorded and true
@@ -78,7 +86,8 @@ class RunResult:
     route_m: float  # mission route w1..wn (the connector excluded)
     start_pose: tuple[float, float, float]  # sim-world ENU x, y, psi
     nmpc_solve_ms: np.ndarray
-    nmpc_deadline_hits: int
+    nmpc_deadline_hits: int  # solves cut short by the deadline (0 unless sim.run.nmpc_wall_deadline)
+    nmpc_over_deadline: int  # solves that took longer than control.nmpc.deadline_ms on this host
     decode_errors: int
     class_mae: dict[str, float | None]  # post-acquisition MAE on segments of each eq.-hybrid class
     tracking: dict[str, float | None]  # MAE / P95 / max of the post-acquisition samples in phase "tracking"
@@ -117,7 +126,11 @@ def _to_frame(xs: np.ndarray, ys: np.ndarray, src: GeoPoint, dst: GeoPoint) -> t
 def _run_config(cfg: Config, localization: str, origin_latlon: tuple[float, float]) -> Config:
     loc = cfg.localization.model_copy(update={"source": localization})
     sim = cfg.sim.model_copy(update={"start_lat_deg": origin_latlon[0], "start_lon_deg": origin_latlon[1]})
-    return cfg.model_copy(update={"localization": loc, "sim": sim})
+    update = {"localization": loc, "sim": sim}
+    if not cfg.sim.run.nmpc_wall_deadline:
+        nmpc = cfg.control.nmpc.model_copy(update={"deadline_ms": math.inf})
+        update["control"] = cfg.control.model_copy(update={"nmpc": nmpc})
+    return cfg.model_copy(update=update)
 
 
 def simulate_run(
@@ -137,6 +150,7 @@ def simulate_run(
         raise SimRunError(f"unknown localization {localization!r}; known: single, dual")
     if len(route_latlon) < 2:
         raise SimRunError("a route needs at least two waypoints")
+    deadline_ms = cfg.control.nmpc.deadline_ms
     cfg = _run_config(cfg, localization, route_latlon[0])
     seq_world, seq_start, seq_clock = np.random.SeedSequence(seed).spawn(3)
     sim_seed = int(seq_world.generate_state(1, np.uint64)[0] >> 1)
@@ -247,7 +261,8 @@ def simulate_run(
         final_phase=follower.phase, reason=str(last.get("reasons", "")), sim_s=float(sim_s),
         wall_s=time.perf_counter() - wall0, cpu_s=time.process_time() - cpu0, route_m=float(mission_m),
         start_pose=tuple(float(v) for v in start_pose), nmpc_solve_ms=nmpc_ms.astype(float),
-        nmpc_deadline_hits=deadline, decode_errors=decode_errors, class_mae=class_mae, tracking=tracking,
+        nmpc_deadline_hits=deadline, nmpc_over_deadline=int(np.count_nonzero(nmpc_ms > deadline_ms)),
+        decode_errors=decode_errors, class_mae=class_mae, tracking=tracking,
         trace=trace,
         log=cols if keep_log else None,
     )

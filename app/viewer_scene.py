@@ -138,7 +138,9 @@ class ViewerScene:
         self.window_s = sc.viewer_plot_window_s
         self.trail: deque[tuple[float, float]] = deque(maxlen=sc.viewer_trail_poses)
         self.samples: deque[tuple[float, float]] = deque()  # (t_s, e_y_m)
+        self._plot_clock = "viewer"
         self.route_key: tuple | None = None
+        self._route_obj: Any = None
         self.route_pts: np.ndarray | None = None
         self.route_classes: list[str] = []
         self.labels: list[Any] = []
@@ -173,7 +175,7 @@ class ViewerScene:
         c_cm = 100.0 * self.corridor_m
         self.plot = gui.add_uplot(
             self._plot_data(0.0),
-            ({"label": "t [s]"},
+            ({"label": "t - now [s]"},
              {"label": "e_y [cm]", "stroke": "#d9480f", "width": 2},
              {"label": f"+{c_cm:g} cm", "stroke": "#868e96", "width": 1, "dash": (6.0, 4.0)},
              {"label": f"-{c_cm:g} cm", "stroke": "#868e96", "width": 1, "dash": (6.0, 4.0)}),
@@ -198,6 +200,9 @@ class ViewerScene:
 
     def _update_route(self, snap: dict) -> None:
         route = snap.get("route")
+        if route is not None and route is self._route_obj:  # the runtime hands the same dict until it changes
+            return
+        self._route_obj = route
         pts = route_points(route)
         if pts is None:
             if self.route_key is not None:
@@ -216,7 +221,7 @@ class ViewerScene:
             colors = np.repeat(rgb[:, None, :], 2, axis=1)
             self.path = scene.add_line_segments("/route/path", seg, colors, thickness=3.0, thickness_units="screen")
         self.waypoints = scene.add_point_cloud("/route/waypoints", pts3.astype(np.float32), (40, 40, 40),
-                                               point_size=0.12, point_shape="circle")
+                                               point_size=0.08, point_shape="circle")
         for i in label_indices(len(pts), self.cfg.server.viewer_max_labels):
             self.labels.append(scene.add_label(f"/route/labels/{i}", str(i), anchor="bottom-center",
                                                position=(float(pts[i, 0]), float(pts[i, 1]), _Z_LABEL)))
@@ -297,12 +302,21 @@ class ViewerScene:
         return lat, lon
 
     def _update_plot(self, snap: dict, t_s: float) -> None:
+        """Sample e_y against the loop's clock (``t_s`` of the snapshot: simulated time under
+        ``--sim-rate``), or the viewer's clock when the snapshot has none; a switch of clock or a
+        clock going backwards (a restart) starts the plot afresh."""
+        t_loop = finite(snap.get("t_s"))
+        clock = "loop" if t_loop is not None else "viewer"
+        t = t_loop if t_loop is not None else t_s
+        if clock != self._plot_clock or (self.samples and t < self.samples[-1][0]):
+            self.samples.clear()
+            self._plot_clock = clock
         e_y = finite(_sub(snap, "errors").get("e_y"))
-        if e_y is not None:
-            self.samples.append((t_s, e_y))
-        while self.samples and self.samples[0][0] < t_s - self.window_s:
+        if e_y is not None and not (self.samples and t == self.samples[-1][0]):  # same cycle polled twice
+            self.samples.append((t, e_y))
+        while self.samples and self.samples[0][0] < t - self.window_s:
             self.samples.popleft()
-        self.plot.data = self._plot_data(t_s)
+        self.plot.data = self._plot_data(t)
 
     def _plot_data(self, t_s: float) -> tuple[np.ndarray, ...]:
         """(t - now [s], e_y [cm], +corridor, -corridor); no NaN ever (uPlot's ranges break on it)."""

@@ -6,6 +6,8 @@
     ├── DecodeError             bad bytes: checksum, CRC, layout or a field value
     │                           (``field`` names the field when one is to blame)
     ├── TransportError          the port is lost or cannot be opened (drivers.transport)
+    │   └── NtripError          the caster refused the request or broke the protocol
+    │                           (``kind`` says how: auth, sourcetable, timeout, ...)
     └── ConfigureError          the receiver rejected a configuration command
 
 Lower-level errors are translated into this tree once, at the edge where they occur:
@@ -36,6 +38,14 @@ class DecodeError(DriverError):
 
 class TransportError(DriverError):
     """A byte transport is lost or cannot be opened."""
+
+
+class NtripError(TransportError):
+    """The caster refused the request or broke the protocol. ``kind`` says how."""
+
+    def __init__(self, message: str, kind: str = "protocol"):
+        super().__init__(message)
+        self.kind = kind
 
 
 class ConfigureError(DriverError):

@@ -38,10 +38,10 @@ import threading
 import time
 from typing import Callable, Mapping
 
+from drivers.errors import NtripError
 from drivers.ntrip_http import (
     ChunkedDecoder,
     Credentials,
-    NtripError,
     build_request,
     check_response,
     gga_line,

@@ -20,20 +20,12 @@ from __future__ import annotations
 import base64
 from dataclasses import dataclass, field
 
-from drivers.errors import TransportError
+from drivers.errors import NtripError
 
 RTCM3_PREAMBLE = 0xD3
 USER_AGENT = "NTRIP rownav/0.1"
 _TEXT_PREFIXES = (b"ICY ", b"HTTP/", b"SOURCETABLE")
 _HEX = frozenset(b"0123456789abcdefABCDEF")
-
-
-class NtripError(TransportError):
-    """The caster refused the request or broke the protocol. ``kind`` says how."""
-
-    def __init__(self, message: str, kind: str = "protocol"):
-        super().__init__(message)
-        self.kind = kind
 
 
 @dataclass(frozen=True)

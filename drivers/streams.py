@@ -104,7 +104,11 @@ class LineFramer:
 
 
 class _Decoder:
-    """Counters and the never-raise wrapper shared by every format."""
+    """Counters and the never-raise wrapper shared by every format.
+
+    A format supplies its framer (``_new_framer``, ``_frame``, ``_frame_flush``) and ``_handle``,
+    which turns the framer's items into messages and records, one at a time through ``_decode_one``.
+    """
 
     format = ""
 
@@ -113,10 +117,44 @@ class _Decoder:
         self.messages = 0
         self.errors = 0
         self.ignored = 0  # valid items of a type this decoder does not turn into messages
+        self._framer = self._new_framer()
+
+    def _new_framer(self):  # and _frame(data, t_s), _frame_flush(t_s), _handle(items, t_s)
+        raise NotImplementedError
 
     def _error(self, out: list, t_s: float, offset: int, error: str) -> None:
         self.errors += 1
         out.append(DecodeErrorRecord(t_s, offset, error))
+
+    def _decode_one(self, out: list, t_s: float, offset: int, decode, raw: bytes) -> None:
+        """``decode(raw, t_s)`` into ``out``: a message, nothing (ignored, noise) or an error record."""
+        try:
+            msg = decode(raw, t_s)
+        except DriverError as exc:
+            self._error(out, t_s, offset, str(exc))
+            return
+        except Exception as exc:  # a decoder bug must not take the port down; tests look for it
+            self._error(out, t_s, offset, f"internal decoder error: {type(exc).__name__}: {exc}")
+            return
+        if msg is _NOISE:
+            self._framer.noise_bytes += len(raw)
+        elif msg is None:
+            self.ignored += 1
+        else:
+            self.messages += 1
+            out.append(msg)
+
+    def feed(self, data: bytes, t_s: float) -> list:
+        self.bytes_in += len(data)
+        try:
+            items = self._frame(bytes(data), t_s)
+        except Exception as exc:  # defensive: restart framing rather than raise
+            self._framer = self._new_framer()
+            return [DecodeErrorRecord(t_s, self.bytes_in - len(data), f"internal framer error: {exc}")]
+        return self._handle(items, t_s)
+
+    def flush(self, t_s: float) -> list:
+        return self._handle(self._frame_flush(t_s), t_s)
 
     def stats(self) -> dict:
         return {
@@ -131,11 +169,16 @@ class _Decoder:
 class _LineDecoder(_Decoder):
     starts = b"$#"
 
-    def __init__(self) -> None:
-        super().__init__()
-        self._framer = LineFramer(self.starts)
+    def _new_framer(self) -> LineFramer:
+        return LineFramer(self.starts)
 
-    def _decode(self, line: bytes, t_s: float):  # -> message | None
+    def _frame(self, data: bytes, t_s: float) -> list:
+        return self._framer.feed(data, t_s)
+
+    def _frame_flush(self, t_s: float) -> list:
+        return self._framer.flush(t_s)
+
+    def _decode(self, line: bytes, t_s: float):  # -> message | None | _NOISE
         raise NotImplementedError
 
     def _handle(self, items: list, t_s: float) -> list:
@@ -144,36 +187,9 @@ class _LineDecoder(_Decoder):
             if isinstance(item, DecodeErrorRecord):
                 self.errors += 1
                 out.append(item)
-                continue
-            at, line = item
-            try:
-                msg = self._decode(line, t_s)
-            except DriverError as exc:
-                self._error(out, t_s, at, str(exc))
-                continue
-            except Exception as exc:  # a decoder bug must not take the port down; tests look for it
-                self._error(out, t_s, at, f"internal decoder error: {type(exc).__name__}: {exc}")
-                continue
-            if msg is _NOISE:
-                self._framer.noise_bytes += len(line)
-            elif msg is None:
-                self.ignored += 1
             else:
-                self.messages += 1
-                out.append(msg)
+                self._decode_one(out, t_s, item[0], self._decode, item[1])
         return out
-
-    def feed(self, data: bytes, t_s: float) -> list:
-        self.bytes_in += len(data)
-        try:
-            items = self._framer.feed(bytes(data), t_s)
-        except Exception as exc:  # defensive: restart framing rather than raise
-            self._framer = LineFramer(self.starts)
-            return [DecodeErrorRecord(t_s, self.bytes_in - len(data), f"internal framer error: {exc}")]
-        return self._handle(items, t_s)
-
-    def flush(self, t_s: float) -> list:
-        return self._handle(self._framer.flush(t_s), t_s)
 
     def stats(self) -> dict:
         return {**super().stats(), "noise_bytes": self._framer.noise_bytes}
@@ -212,39 +228,23 @@ class Hwt905Decoder(_Decoder):
 
     format = "hwt905"
 
-    def __init__(self) -> None:
-        super().__init__()
-        self._framer = hwt905.Hwt905Framer()
+    def _new_framer(self) -> hwt905.Hwt905Framer:
+        return hwt905.Hwt905Framer()
+
+    def _frame(self, data: bytes, t_s: float) -> list:
+        return self._framer.feed(data)
+
+    def _frame_flush(self, t_s: float) -> list:
+        return self._framer.flush()
 
     def _handle(self, events: list, t_s: float) -> list:
         out: list = []
         for ev in events:
             if isinstance(ev, hwt905.Skipped):
                 self._error(out, t_s, ev.offset, f"{ev.length} bytes skipped: {ev.reason}")
-                continue
-            try:
-                msg = hwt905.decode_frame(ev.raw, t_s)
-            except DriverError as exc:
-                self._error(out, t_s, ev.offset, str(exc))
-                continue
-            if msg is None:
-                self.ignored += 1
             else:
-                self.messages += 1
-                out.append(msg)
+                self._decode_one(out, t_s, ev.offset, hwt905.decode_frame, ev.raw)
         return out
-
-    def feed(self, data: bytes, t_s: float) -> list:
-        self.bytes_in += len(data)
-        try:
-            events = self._framer.feed(bytes(data))
-        except Exception as exc:  # defensive: restart framing rather than raise
-            self._framer = hwt905.Hwt905Framer()
-            return [DecodeErrorRecord(t_s, self.bytes_in - len(data), f"internal framer error: {exc}")]
-        return self._handle(events, t_s)
-
-    def flush(self, t_s: float) -> list:
-        return self._handle(self._framer.flush(), t_s)
 
 
 FORMATS = {"nmea": NmeaDecoder, "um982": Um982Decoder, "hwt905": Hwt905Decoder}

@@ -31,8 +31,12 @@ from typing import Callable, Protocol, runtime_checkable
 import serial
 
 from drivers.errors import TransportError
+from nav.config import SerialPort
 
 Clock = Callable[[], float]
+# one source of truth for the back-off limits: the defaults of the config schema
+_BACKOFF_MIN_S = SerialPort.model_fields["reopen_backoff_min_s"].default
+_BACKOFF_MAX_S = SerialPort.model_fields["reopen_backoff_max_s"].default
 
 
 @runtime_checkable
@@ -86,8 +90,8 @@ class SerialTransport:
         url: str,
         baud: int = 115200,
         *,
-        reopen_backoff_min_s: float = 0.5,
-        reopen_backoff_max_s: float = 10.0,
+        reopen_backoff_min_s: float = _BACKOFF_MIN_S,
+        reopen_backoff_max_s: float = _BACKOFF_MAX_S,
         write_timeout_s: float = 0.5,
         clock: Clock = time.monotonic,
         name: str | None = None,

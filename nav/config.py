@@ -349,6 +349,9 @@ class SimRun(_Section):
     start_heading_min_deg: float = Field(1.0, ge=0)
     start_heading_max_deg: float = Field(4.0, ge=0)
     time_limit_margin_s: float = Field(60.0, ge=0, description="limit = route / (min_speed_ratio v_ref) + this")
+    nmpc_wall_deadline: bool = Field(
+        False, description="apply control.nmpc.deadline_ms on the wall clock in sim-eval (False: a run is a "
+        "function of its seed; solves over the deadline are counted instead)")
 
 
 class Sim(_Section):
@@ -362,6 +365,7 @@ class Sim(_Section):
     seed: int = 0
     pose_save_period_s: float = Field(1.0, gt=0, description="rownav serve --sim: pose saved this often (sim s)")
     world_step_s: float = Field(0.01, gt=0, le=0.01, description="serve --sim: world advanced at least every this (sim s, >= 100 Hz)")
+    max_clock_lead_s: float = Field(0.05, gt=0, description="serve --sim: the clock never runs further ahead of the world (sim s); host stalls are skipped")
 
 
 # ---------------------------------------------------------------- server

@@ -45,17 +45,59 @@ class MonotonicClock:
 
 
 class ScaledClock:
-    """Simulation time: starts at ``t0_s`` and runs ``rate`` times faster than the wall clock."""
+    """Simulation time: starts at ``t0_s`` and runs ``rate`` times faster than the wall clock.
 
-    def __init__(self, rate: float = 1.0, t0_s: float = 0.0):
+    ``max_lead_s`` (simulation seconds) paces the clock by the simulated world: once the world
+    thread reports its time with :meth:`pace`, the clock never runs more than ``max_lead_s``
+    ahead of it; it waits (everyone's time stands still) until the world catches up, then runs on
+    at ``rate`` from there. The world advances every ``sim.world_step_s`` (10 ms), so this only
+    bites when the host does not run the world thread (CPU starvation, a suspended laptop): that
+    stretch is skipped instead of simulated, as a simulator's real-time factor drops when the CPU
+    cannot keep up. Without it a 30 ms stall of the world thread at ``--sim-rate 10`` is 0.3 s of
+    simulated driving without a single sensor byte, which the robot itself never meets, while the
+    control loop (running) rightly stops the robot for stale localization. The clock stays
+    monotonic; ``skipped_s`` totals what was skipped.
+    """
+
+    def __init__(self, rate: float = 1.0, t0_s: float = 0.0, max_lead_s: float | None = None):
         if not (math.isfinite(rate) and rate > 0):
             raise ValueError(f"sim rate must be a positive number, got {rate!r}")
+        if max_lead_s is not None and not (max_lead_s > 0):
+            raise ValueError(f"max_lead_s must be positive, got {max_lead_s!r}")
         self.rate = float(rate)
+        self.max_lead_s = max_lead_s
         self._t0_s = float(t0_s)
         self._m0 = time.monotonic()
+        self._debt_s = 0.0
+        self._last_s = float(t0_s)
+        self._pace_s: float | None = None
+        self.skipped_s = 0.0
+        self.skips = 0
+        self._lock = threading.Lock()
 
     def now(self) -> float:
-        return self._t0_s + self.rate * (time.monotonic() - self._m0)
+        raw = self._t0_s + self.rate * (time.monotonic() - self._m0)
+        with self._lock:
+            t = raw - self._debt_s
+            if self._pace_s is not None and self.max_lead_s is not None:
+                limit = self._pace_s + self.max_lead_s
+                if t > limit:
+                    excess = t - max(limit, self._last_s)
+                    if excess > 0:
+                        self._debt_s += excess
+                        self.skipped_s += excess
+                        self.skips += 1
+                    t = raw - self._debt_s
+            if t < self._last_s:
+                t = self._last_s
+            self._last_s = t
+            return t
+
+    def pace(self, t_s: float) -> None:
+        """The simulated world has advanced to ``t_s`` (clock seconds)."""
+        with self._lock:
+            if self._pace_s is None or t_s > self._pace_s:
+                self._pace_s = t_s
 
     def wait(self, dt_s: float, stop: threading.Event | None = None) -> bool:
         return _wait(max(0.0, dt_s) / self.rate, stop)
@@ -106,9 +148,12 @@ class RateKeeper:
             work_ms = (time.perf_counter() - self._work_start_wall) * 1000.0
             with self._lock:
                 self._work_ms.append(work_ms)
-        remaining = self._next_s - clock.now()
-        if remaining > 0 and clock.wait(remaining, stop):
-            return None
+        while True:  # a clock that skipped host stalls can wake us early: wait again
+            remaining = self._next_s - clock.now()
+            if remaining <= 0:
+                break
+            if clock.wait(remaining, stop):
+                return None
         if stop is not None and stop.is_set():
             return None
         now = clock.now()

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import logging
 import math
+import sys
 import threading
 from concurrent.futures import TimeoutError as FutureTimeout
 from pathlib import Path
@@ -60,7 +61,7 @@ class Runtime:
         self.db_path = Path(db_path)
         self.sim = bool(sim)
         self.mode = "sim" if self.sim else "hardware"
-        self.clock = ScaledClock(sim_rate) if self.sim else MonotonicClock()
+        self.clock = ScaledClock(sim_rate, max_lead_s=cfg.sim.max_clock_lead_s) if self.sim else MonotonicClock()
         self.sim_rate = self.clock.rate
         self.viewer_port = cfg.server.viewer_port if viewer_port is None else int(viewer_port)
         self.seed = seed
@@ -77,6 +78,10 @@ class Runtime:
 
     def start(self) -> None:
         cfg = self.cfg
+        if self.sim and self.sim_rate > 1.0:
+            # the control period is period/K in wall time: hand the GIL over faster than the 5 ms
+            # default so the loop and the device threads are not kept waiting behind each other
+            sys.setswitchinterval(min(sys.getswitchinterval(), 0.001))
         self.engine = make_engine(self.db_path, cfg.server.db_busy_timeout_s)
         self.sessions = session_factory(self.engine)
         pose_store = PoseStore(pose_path(self.db_path)) if self.sim else None

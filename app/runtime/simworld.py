@@ -21,9 +21,12 @@ from __future__ import annotations
 
 import collections
 import errno
+import fcntl
 import logging
 import os
 import select
+import struct
+import termios
 import threading
 import tty
 from concurrent.futures import Future
@@ -40,6 +43,7 @@ from nav.config import Config
 
 log = logging.getLogger("rownav.simworld")
 _HISTORY = 400  # truth samples kept for interpolation (>= 2 s at the world step)
+STUCK_READER_S = 1.0  # sim s: a reader this far behind no longer holds the clock back
 
 
 @dataclass(frozen=True, slots=True)
@@ -65,8 +69,21 @@ class _Pty:
         self.bytes_out = 0
         self.dropped_out = 0
         self.bytes_in = 0
+        self._unread: collections.deque[tuple[float, int]] = collections.deque()  # (chunk time, bytes_out after it)
 
-    def write(self, data: bytes) -> None:
+    def oldest_unread_s(self) -> float | None:
+        """World time of the oldest chunk the host's reader has not read yet (None: all read)."""
+        try:
+            pending = struct.unpack("i", fcntl.ioctl(self.slave, termios.FIONREAD, b"\0\0\0\0"))[0]
+        except OSError:
+            return None
+        consumed = self.bytes_out - pending
+        q = self._unread
+        while q and q[0][1] <= consumed:
+            q.popleft()
+        return q[0][0] if q else None
+
+    def write(self, data: bytes, t_s: float | None = None) -> None:
         try:
             n = os.write(self.master, data)
         except BlockingIOError:
@@ -77,6 +94,8 @@ class _Pty:
             n = 0
         self.bytes_out += n
         self.dropped_out += len(data) - n
+        if n and t_s is not None:
+            self._unread.append((t_s, self.bytes_out))
 
     def read(self) -> bytes:
         try:
@@ -239,7 +258,7 @@ class SimWorld:
         t = self.world_time(t_clock_s)
         self._run_calls()
         for chunk in self.sb.advance_until(max(t, self.sb.t_s)):
-            self.ptys[chunk.port].write(chunk.data)
+            self.ptys[chunk.port].write(chunk.data, chunk.t_s)
             self._last_emit_s[chunk.port] = chunk.t_s
         for p in self.ptys.values():
             data = p.read()
@@ -249,10 +268,25 @@ class SimWorld:
                     self.feather.feed(data, self.sb.t_s)
         truth = self._read_truth()
         self._truth = truth
+        pace = getattr(self.clock, "pace", None)
+        if pace is not None:
+            pace(self.clock_time(self._pace_time()))
         self._history.append((truth.t_s, truth.x_m, truth.y_m))
         if self.pose_store is not None and truth.t_s >= self._next_save_s:
             self._next_save_s = truth.t_s + self.cfg.sim.pose_save_period_s
             self.save_pose()
+
+    def _pace_time(self) -> float:
+        """How far the clock may count the world as done: its own time, held back to the oldest
+        chunk a device reader has not read yet (a starved reader would otherwise see its bytes
+        arrive late and the loop stale data), but never more than STUCK_READER_S (a dead reader
+        must not freeze the simulation; the robot then stops for stale localization)."""
+        t = self.sb.t_s
+        for p in self.ptys.values():
+            oldest = p.oldest_unread_s()
+            if oldest is not None:
+                t = min(t, max(oldest, self.sb.t_s - STUCK_READER_S))
+        return t
 
     def save_pose(self) -> None:
         if self.pose_store is None:

@@ -106,26 +106,20 @@ def _constants(p: Problem) -> tuple:
     )  # fmt: skip
 
 
-def make_lazy(p: Problem) -> tuple[Callable[[Sequence[float]], float], Callable[[], list[float]]]:
-    """``(cost, grad)``: ``cost(u)`` is J and keeps the forward pass; ``grad()`` is dJ/du at the
-    last ``u`` given to ``cost``, by one adjoint sweep over the kept pass. SLSQP's line search
-    asks for many costs but fewer gradients, so the sweep is only paid when wanted."""
+def _forward_pass(k: tuple) -> Callable[[Sequence[float], "list | None"], float]:
+    """``forward(u, steps) -> J``: one pass of eq. (nmpc-dynamics) scoring eq. (nmpc-cost) over the
+    constants ``k`` of :func:`_constants`. With a list for ``steps`` it appends, per step j, the
+    quantities of q_{j+1} the adjoint sweep needs: (cos psi_j, sin psi_j, e_y, e_psi, gx, gy, s)."""
     (n_h, dt, sx0, sy0, sx1, sy1, a_ey, b_ey, sdx, sdy, s_off, psi_seg, inv_sc2, stage, final,
-     q_s, r_v, r_w, r_dv, r_dw, x_init, y_init, psi_init, v_d, v_m1, w_m1) = _constants(p)  # fmt: skip
-    last = n_h - 1
+     q_s, r_v, r_w, r_dv, r_dw, x_init, y_init, psi_init, v_d, v_m1, w_m1) = k  # fmt: skip
+    weights = (stage,) * (n_h - 1) + (final,)  # state weights on q_{j+1}; terminal ones on q_N
     cos, sin = math.cos, math.sin
-    q_y, q_psi, q_g = stage
-    q_y_n, q_psi_n, q_g_n = final
-    kept: list = [None, None]  # u, per-step (cos psi_j, sin psi_j, e_y, e_psi, gx, gy, s) of q_{j+1}
 
-    def cost(u: Sequence[float]) -> float:
+    def forward(u: Sequence[float], steps: list | None) -> float:
         x, y, psi = x_init, y_init, psi_init
         vp, wp = v_m1, w_m1
         J = 0.0
-        steps = []
-        for j in range(n_h):
-            v = u[2 * j]
-            w = u[2 * j + 1]
+        for (wy, wpsi, wg), v, w in zip(weights, u[0::2], u[1::2]):
             # input terms; the j = 0 increments are against the last applied command
             e_v = v - v_d
             inc_v = v - vp
@@ -138,11 +132,7 @@ def make_lazy(p: Problem) -> tuple[Callable[[Sequence[float]], float], Callable[
             x += dt * v * c
             y += dt * v * s
             psi = (psi + dt * w + _PI) % _TWO_PI - _PI
-            # state terms on q_{j+1} (terminal weights added on q_N)
-            if j == last:
-                wy, wpsi, wg = q_y_n, q_psi_n, q_g_n
-            else:
-                wy, wpsi, wg = q_y, q_psi, q_g
+            # state terms on q_{j+1}
             rx = x - sx0
             ry = y - sy0
             e_y = a_ey * ry - b_ey * rx
@@ -152,7 +142,28 @@ def make_lazy(p: Problem) -> tuple[Callable[[Sequence[float]], float], Callable[
             s_proj = sdx * rx + sdy * ry + s_off
             J += wy * e_y * e_y + wpsi * e_psi * e_psi + wg * (gx * gx + gy * gy) * inv_sc2
             J -= q_s * (0.0 if s_proj <= 0.0 else 1.0 if s_proj >= 1.0 else s_proj)
-            steps.append((c, s, e_y, e_psi, gx, gy, s_proj))
+            if steps is not None:
+                steps.append((c, s, e_y, e_psi, gx, gy, s_proj))
+        return J
+
+    return forward
+
+
+def make_lazy(p: Problem) -> tuple[Callable[[Sequence[float]], float], Callable[[], list[float]]]:
+    """``(cost, grad)``: ``cost(u)`` is J and keeps the forward pass; ``grad()`` is dJ/du at the
+    last ``u`` given to ``cost``, by one adjoint sweep over the kept pass. SLSQP's line search
+    asks for many costs but fewer gradients, so the sweep is only paid when wanted."""
+    k = _constants(p)
+    (n_h, dt, sx0, sy0, sx1, sy1, a_ey, b_ey, sdx, sdy, s_off, psi_seg, inv_sc2, stage, final,
+     q_s, r_v, r_w, r_dv, r_dw, x_init, y_init, psi_init, v_d, v_m1, w_m1) = k  # fmt: skip
+    last = n_h - 1
+    weights = (stage,) * last + (final,)
+    forward = _forward_pass(k)
+    kept: list = [None, None]  # u, the per-step records of its forward pass
+
+    def cost(u: Sequence[float]) -> float:
+        steps: list = []
+        J = forward(u, steps)
         kept[0] = u
         kept[1] = steps
         return J
@@ -166,10 +177,7 @@ def make_lazy(p: Problem) -> tuple[Callable[[Sequence[float]], float], Callable[
         v_next = w_next = 0.0
         for j in range(last, -1, -1):
             c, s, e_y, e_psi, gx, gy, s_proj = steps[j]
-            if j == last:
-                wy, wpsi, wg = q_y_n, q_psi_n, q_g_n
-            else:
-                wy, wpsi, wg = q_y, q_psi, q_g
+            wy, wpsi, wg = weights[j]
             lam_x += 2.0 * (wg * inv_sc2 * gx - wy * e_y * b_ey)
             lam_y += 2.0 * (wg * inv_sc2 * gy + wy * e_y * a_ey)
             lam_p -= 2.0 * wpsi * e_psi  # d e_psi / d psi = -1 (wrap: 1 a.e.)
@@ -233,41 +241,9 @@ def objective(
 
 def make_cost(p: Problem) -> Callable[[Sequence[float]], float]:
     """J(U) alone, keeping nothing: the plain objective, for finite differences and reports."""
-    (n_h, dt, sx0, sy0, sx1, sy1, a_ey, b_ey, sdx, sdy, s_off, psi_seg, inv_sc2, stage, final,
-     q_s, r_v, r_w, r_dv, r_dw, x_init, y_init, psi_init, v_d, v_m1, w_m1) = _constants(p)  # fmt: skip
-    last = n_h - 1
-    cos, sin = math.cos, math.sin
-    q_y, q_psi, q_g = stage
-    q_y_n, q_psi_n, q_g_n = final
+    forward = _forward_pass(_constants(p))
 
     def cost(u: Sequence[float]) -> float:
-        x, y, psi = x_init, y_init, psi_init
-        vp, wp = v_m1, w_m1
-        J = 0.0
-        for j in range(n_h):
-            v = u[2 * j]
-            w = u[2 * j + 1]
-            e_v = v - v_d
-            inc_v = v - vp
-            inc_w = w - wp
-            J += r_v * e_v * e_v + r_w * w * w + r_dv * inc_v * inc_v + r_dw * inc_w * inc_w
-            vp, wp = v, w
-            x += dt * v * cos(psi)
-            y += dt * v * sin(psi)
-            psi = (psi + dt * w + _PI) % _TWO_PI - _PI
-            if j == last:
-                wy, wpsi, wg = q_y_n, q_psi_n, q_g_n
-            else:
-                wy, wpsi, wg = q_y, q_psi, q_g
-            rx = x - sx0
-            ry = y - sy0
-            e_y = a_ey * ry - b_ey * rx
-            e_psi = (psi_seg - psi + _PI) % _TWO_PI - _PI
-            gx = x - sx1
-            gy = y - sy1
-            s_proj = sdx * rx + sdy * ry + s_off
-            J += wy * e_y * e_y + wpsi * e_psi * e_psi + wg * (gx * gx + gy * gy) * inv_sc2
-            J -= q_s * (0.0 if s_proj <= 0.0 else 1.0 if s_proj >= 1.0 else s_proj)
-        return J
+        return forward(u, None)
 
     return cost

@@ -33,9 +33,9 @@ import math
 
 from nav.config import Config
 from nav.geo import GeoPoint, forward_geodesic, heading_to_yaw, wrap
+from nav.localization.assembly import accept_point, common_status, datum_from_config, gga_status
 from nav.localization.gates import gga_reasons_dual, heading_reasons
 from nav.localization.heading_check import HeadingCourseCheck
-from nav.localization.single import datum_from_config, datum_status
 from nav.messages import FeatherFeedback, Gga, UniHeading
 from nav.types import State
 
@@ -123,10 +123,7 @@ class DualFrontEnd:
             math.radians(cfg.pitch_sign * uh.pitch_deg),
             cfg.baseline_m,
         )
-        if not self.datum.is_set:
-            self.datum.offer(mid)
-        x_m, y_m = self.datum.projection.to_enu(mid.lat_deg, mid.lon_deg)
-        z_m = mid.h_m - self.datum.datum.h_m
+        x_m, y_m, z_m = accept_point(self.datum, mid)
         self._pose = (x_m, y_m, z_m, psi_rad, gga.t_s)
         self._last_chi_rad = chi_rad
         self.counts["accepted"] += 1
@@ -165,11 +162,7 @@ class DualFrontEnd:
             "source": self.source,
             "valid": self._pose is not None and not reasons,
             "reasons": reasons,
-            "fix_quality": None if gga is None else gga.quality,
-            "sats": None if gga is None else gga.sats,
-            "hdop": None if gga is None else gga.hdop,
-            "diff_age_s": None if gga is None else gga.diff_age_s,
-            "age_s": None if gga is None else t_s - gga.t_s,
+            **gga_status(gga, t_s),
             "heading_age_s": None if uh is None else t_s - uh.t_s,
             "skew_s": None if (uh is None or gga is None) else uh.t_s - gga.t_s,
             "sol_status": None if uh is None else uh.sol_status,
@@ -178,7 +171,5 @@ class DualFrontEnd:
             "heading_sd_deg": None if uh is None else uh.heading_sd_deg,
             "heading_sats": None if uh is None else uh.sats_used,
             "heading_deg": None if self._last_chi_rad is None else math.degrees(self._last_chi_rad) % 360.0,
-            "datum": datum_status(self.datum),
-            "heading_check": self._check.status(),
-            "counts": dict(self.counts),
+            **common_status(self.datum, self._check, self.counts),
         }

@@ -28,24 +28,12 @@ from __future__ import annotations
 import math
 
 from nav.config import Config
-from nav.geo import GeoPoint, SessionDatum, wrap
+from nav.geo import GeoPoint, wrap
+from nav.localization.assembly import accept_point, common_status, datum_from_config, gga_status
 from nav.localization.gates import gga_reasons_single
 from nav.localization.heading_check import HeadingCourseCheck
 from nav.messages import FeatherFeedback, Gga, ImuAngle
 from nav.types import State
-
-
-def datum_from_config(cfg: Config) -> SessionDatum:
-    """A SessionDatum: surveyed from config, or empty until the first accepted fix."""
-    d = cfg.localization.datum
-    if d.mode == "surveyed":
-        return SessionDatum(GeoPoint(d.lat_deg, d.lon_deg, d.h_m))
-    return SessionDatum()
-
-
-def datum_status(datum: SessionDatum) -> dict | None:
-    p = datum.datum
-    return None if p is None else {"lat": p.lat_deg, "lon": p.lon_deg, "h": p.h_m}
 
 
 class SingleFrontEnd:
@@ -90,11 +78,7 @@ class SingleFrontEnd:
         if reasons:
             return
         self.counts["gga_accepted"] += 1
-        h_m = gga.h_m
-        if not self.datum.is_set:
-            self.datum.offer(GeoPoint(gga.lat_deg, gga.lon_deg, h_m))
-        x_m, y_m = self.datum.projection.to_enu(gga.lat_deg, gga.lon_deg)
-        z_m = h_m - self.datum.datum.h_m
+        x_m, y_m, z_m = accept_point(self.datum, GeoPoint(gga.lat_deg, gga.lon_deg, gga.h_m))
         self._pos = (x_m, y_m, z_m, gga.t_s)
         if self._imu_t_s is not None and abs(self._imu_t_s - gga.t_s) <= self._cfg.max_skew_s:
             self._check.update(x_m, y_m, self._imu_psi_rad, gga.t_s)
@@ -133,15 +117,9 @@ class SingleFrontEnd:
             "source": self.source,
             "valid": self._pos is not None and not reasons,
             "reasons": reasons,
-            "fix_quality": None if gga is None else gga.quality,
-            "sats": None if gga is None else gga.sats,
-            "hdop": None if gga is None else gga.hdop,
-            "diff_age_s": None if gga is None else gga.diff_age_s,
-            "age_s": None if gga is None else t_s - gga.t_s,
+            **gga_status(gga, t_s),
             "imu_age_s": None if self._imu_t_s is None else t_s - self._imu_t_s,
             "skew_s": None if (gga is None or self._imu_t_s is None) else self._imu_t_s - gga.t_s,
             "yaw_deg": None if self._imu_t_s is None else math.degrees(self._imu_psi_rad),
-            "datum": datum_status(self.datum),
-            "heading_check": self._check.status(),
-            "counts": dict(self.counts),
+            **common_status(self.datum, self._check, self.counts),
         }

@@ -41,7 +41,9 @@ from nav.sim.faults import FaultState
 _BUFFER = 2048
 _WEEK_S = 604800.0
 _DAY_S = 86400.0
-GRAVITY_MPS2 = 9.8  # the HWT905 scale (notes §4.2: raw/32768 * 16 * 9.8)
+# The g of the frames' acceleration scale, as drivers.hwt905.STANDARD_GRAVITY_MPS2 decodes it (nav may
+# not import drivers); with the notes' 9.8 (§4.2) the values would not survive the bytes exactly.
+GRAVITY_MPS2 = 9.80665
 ANGLE_LSB_DEG = 180.0 / 32768.0
 ACCEL_LSB_MPS2 = 16.0 * GRAVITY_MPS2 / 32768.0
 GYRO_LSB_DEGPS = 2000.0 / 32768.0
@@ -166,41 +168,14 @@ def _gga(t_emit: float, t_epoch: float, lat: float, lon: float, h_m: float, qual
     )
 
 
-class Rs3Sensor:
-    """Emlid Reach RS3: GGA at 10 Hz (port ``gnss``)."""
+class _GgaReceiver:
+    """What both receivers share: GGA period and latency, the error and status models, the clock.
 
-    port = "gnss"
-
-    def __init__(self, cfg: Config, projection: Projection, rng: np.random.Generator):
-        s = cfg.sim.sensors
-        self.period_s = cfg.receivers.gnss_period_s
-        self.latency_s = s.gnss_latency_s
-        self._proj = projection
-        self._h0 = projection.datum.h_m
-        self._geoid = s.geoid_sep_m
-        self._clock = GpsClock(cfg)
-        self._err = GnssError(cfg, self.period_s, Gauss(rng))
-        self._status = GgaStatus(cfg, rng)
-
-    def sample(self, t_epoch: float, x_m: float, y_m: float, z_m: float, faults: FaultState) -> list:
-        de, dn, du = self._err.next(faults.gnss == "float")
-        status = self._status.next(t_epoch, faults.diff_age == "stale")
-        if faults.gnss == "drop":
-            return []
-        lat, lon = self._proj.to_geo(x_m + de, y_m + dn)
-        quality = 5 if faults.gnss == "float" else 4
-        h = self._h0 + z_m + du
-        return [_gga(t_epoch + self.latency_s, t_epoch, lat, lon, h, quality, status, self._geoid, self._clock)]
-
-
-class Um982Sensor:
-    """Unicore UM982: GGA of ANT1 + #UNIHEADINGA at 10 Hz, leaving together (port ``um982``)."""
-
-    port = "um982"
+    ``_g`` is the receiver's one Gauss stream (the UM982 draws its heading noise from it too).
+    """
 
     def __init__(self, cfg: Config, projection: Projection, rng: np.random.Generator):
         s = cfg.sim.sensors
-        self._s = s
         self.period_s = cfg.receivers.gnss_period_s
         self.latency_s = s.gnss_latency_s
         self._proj = projection
@@ -210,22 +185,54 @@ class Um982Sensor:
         self._g = Gauss(rng)
         self._err = GnssError(cfg, self.period_s, self._g)
         self._status = GgaStatus(cfg, rng)
+
+    def _errors(self, t_epoch: float, faults: FaultState) -> tuple[tuple[float, float, float], tuple]:
+        """This epoch's position error (E, N, U) and GGA status; drawn even when the GGA is dropped."""
+        return self._err.next(faults.gnss == "float"), self._status.next(t_epoch, faults.diff_age == "stale")
+
+    def _gga(self, t_epoch: float, x_m: float, y_m: float, z_m: float, err, status, faults: FaultState) -> Gga:
+        """The GGA of the antenna at (x, y, z) plus the error; RTK float (5) under the float fault."""
+        de, dn, du = err
+        lat, lon = self._proj.to_geo(x_m + de, y_m + dn)
+        quality = 5 if faults.gnss == "float" else 4
+        h = self._h0 + z_m + du
+        return _gga(t_epoch + self.latency_s, t_epoch, lat, lon, h, quality, status, self._geoid, self._clock)
+
+
+class Rs3Sensor(_GgaReceiver):
+    """Emlid Reach RS3: GGA at 10 Hz (port ``gnss``)."""
+
+    port = "gnss"
+
+    def sample(self, t_epoch: float, x_m: float, y_m: float, z_m: float, faults: FaultState) -> list:
+        err, status = self._errors(t_epoch, faults)
+        if faults.gnss == "drop":
+            return []
+        return [self._gga(t_epoch, x_m, y_m, z_m, err, status, faults)]
+
+
+class Um982Sensor(_GgaReceiver):
+    """Unicore UM982: GGA of ANT1 + #UNIHEADINGA at 10 Hz, leaving together (port ``um982``)."""
+
+    port = "um982"
+
+    def __init__(self, cfg: Config, projection: Projection, rng: np.random.Generator):
+        super().__init__(cfg, projection, rng)
+        s = cfg.sim.sensors
+        self._s = s
         self._alpha_b_rad = math.radians(s.dual_alpha_b_deg)
         self._half_b = 0.5 * s.dual_baseline_m
 
     def sample(self, t_epoch: float, x_m: float, y_m: float, z_m: float, psi_rad: float, faults: FaultState) -> list:
         s, g = self._s, self._g
-        de, dn, du = self._err.next(faults.gnss == "float")
-        status = self._status.next(t_epoch, faults.diff_age == "stale")
+        err, status = self._errors(t_epoch, faults)
         n_heading, n_pitch, n_sd, n_base = g(), g(), g(), g()
         chi_b = yaw_to_heading(psi_rad) + self._alpha_b_rad  # bearing ANT1 -> ANT2
         ue, un = math.sin(chi_b), math.cos(chi_b)
         out = []
         t_emit = t_epoch + self.latency_s
-        if faults.gnss != "drop":
-            lat, lon = self._proj.to_geo(x_m - self._half_b * ue + de, y_m - self._half_b * un + dn)
-            quality = 5 if faults.gnss == "float" else 4
-            out.append(_gga(t_emit, t_epoch, lat, lon, self._h0 + z_m + du, quality, status, self._geoid, self._clock))
+        if faults.gnss != "drop":  # ANT1 = midpoint - (b/2) u(chi_b)
+            out.append(self._gga(t_epoch, x_m - self._half_b * ue, y_m - self._half_b * un, z_m, err, status, faults))
         if faults.heading != "drop":
             bad = faults.heading == "bad"
             sd = s.bad_heading_sd_deg if bad else s.dual_heading_sd_deg

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 import random
 from pathlib import Path
 
@@ -15,15 +14,8 @@ from drivers.unicore import encode_reply, encode_uniheading
 from nav.messages import ImuAngle, UniHeading
 
 
-def _testdata() -> Path | None:
-    for cand in (os.environ.get("ROWNAV_TESTDATA"), Path(__file__).resolve().parents[3] / "shared" / "testdata"):
-        if cand and (Path(cand) / "SOURCES.md").is_file():
-            return Path(cand)
-    return None
-
-
-TESTDATA = _testdata()
-needs_data = pytest.mark.skipif(TESTDATA is None, reason="shared testdata not found (set ROWNAV_TESTDATA)")
+# guaranteed beside the repository: tests/conftest.py fails the session when it is missing
+TESTDATA = Path(__file__).resolve().parents[3] / "shared" / "testdata"
 
 V1 = b"$GNGGA,123519.00,4250.000000,N,07630.000000,W,4,20,0.7,100.000,M,-30.000,M,0.8,0001*64\r\n"
 # the same fix without a differential age; checksum worked out by hand: 0x64 ^ '0' ^ '.' ^ '8' = 0x42
@@ -120,7 +112,6 @@ def test_text_output_one_line_per_message(tmp_path, capsys):
     assert lines[1].startswith("error") and f"@{len(V1)}" in lines[1] and "checksum" in lines[1]
 
 
-@needs_data
 def test_keelson_log_with_paper_and_matching_baselines(tmp_path, capsys):
     path = TESTDATA / "keelson/UNIHEADING_samples.txt"
     code, recs, _ = replay(capsys, "--format", "um982", path)
@@ -134,7 +125,6 @@ def test_keelson_log_with_paper_and_matching_baselines(tmp_path, capsys):
     assert all(r["valid"] for r in recs)
 
 
-@needs_data
 def test_witmotion_readme_stream(capsys):
     code, recs, _ = replay(capsys, "--format", "hwt905", TESTDATA / "witmotion-bsli-payload-project/hwt905ttl_readme_frames.bin")
     assert code == 0
@@ -142,7 +132,6 @@ def test_witmotion_readme_stream(capsys):
     assert recs[2]["roll_deg"] == pytest.approx(16.8970, abs=5e-5) and recs[1]["temp_c"] == 19.75
 
 
-@needs_data
 def test_the_corrupt_pynmeagps_line(capsys):
     path = TESTDATA / "pynmeagps/pygpsdata-nmeabadck2.log"
     code, recs, _ = replay(capsys, "--format", "nmea", path)

@@ -39,29 +39,20 @@ def _numbers(doc: dict) -> list:
     """Everything that must be reproducible (wall-clock figures removed)."""
     out = []
     for c in doc["conditions"]:
-        c = {k: v for k, v in c.items() if k not in ("nmpc_solve_ms",)}
+        c = {k: v for k, v in c.items() if k not in ("nmpc_solve_ms", "nmpc_over_deadline")}  # wall clock
+        assert c["nmpc_deadline_hits"] == 0  # sim-eval lifts the wall-clock deadline (app.simrun)
         out.append(c)
     return out
 
 
 @pytest.fixture(scope="module")
-def no_deadline(tmp_path_factory) -> Path:
-    """NMPC's 50 ms solve deadline is measured on the wall clock (as on the robot); on a loaded
-    machine a solve could hit it and change a run. A far deadline makes the runs a pure function
-    of the seed, which is what the determinism test is about."""
-    path = tmp_path_factory.mktemp("cfg") / "no-deadline.yaml"
-    path.write_text("control:\n  nmpc:\n    deadline_ms: 100000\n")
-    return path
-
-
-@pytest.fixture(scope="module")
-def doc_j1(short_route, no_deadline) -> dict:
+def doc_j1(short_route) -> dict:
     import contextlib
     import io
 
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
-        assert main(["sim-eval", "--route", str(short_route), "--controllers", "pp,nmpc", "--config", str(no_deadline),
+        assert main(["sim-eval", "--route", str(short_route), "--controllers", "pp,nmpc",
                      "--localization", "single,dual", "--runs", "1", "--seed", "7", "--json"]) == 0
     return json.loads(buf.getvalue())
 
@@ -90,9 +81,9 @@ def test_json_shape_and_sane_numbers(doc_j1):
             assert c["nmpc_solve_ms"]["median"] is None
 
 
-def test_same_seed_same_numbers_also_with_two_jobs(doc_j1, short_route, no_deadline, capsys):
+def test_same_seed_same_numbers_also_with_two_jobs(doc_j1, short_route, capsys):
     again = _simeval(capsys, "--route", str(short_route), "--controllers", "pp,nmpc", "--localization",
-                     "single,dual", "--runs", "1", "--seed", "7", "--jobs", "2", "--config", str(no_deadline))
+                     "single,dual", "--runs", "1", "--seed", "7", "--jobs", "2")
     assert _numbers(again) == _numbers(doc_j1)
     other = _simeval(capsys, "--route", str(short_route), "--controllers", "pp", "--localization", "single",
                      "--runs", "1", "--seed", "8")

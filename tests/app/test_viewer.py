@@ -170,6 +170,19 @@ def test_route_redrawn_only_on_change_and_plot_window(server):
     assert list(t) == [-30.0, 0.0]
 
 
+def test_plot_uses_the_loop_clock_and_drops_repeats(server):
+    sc = ViewerScene(server, CFG)
+    # the viewer polled the same cycle twice (t_s 50.0), then the next one; viewer times are ignored
+    for t_loop, e_y, t_viewer in ((50.0, 0.01, 0.0), (50.0, 0.01, 0.1), (50.1, -0.03, 0.2)):
+        sc.update(snapshot(e_y=e_y, t_s=t_loop), t_viewer)
+    t, e, _, _ = sc.plot.data
+    np.testing.assert_allclose(t, [-0.1, 0.0], atol=1e-9)
+    np.testing.assert_allclose(e, [1.0, -3.0])
+    # the loop clock went backwards (a restarted server): the plot starts afresh
+    sc.update(snapshot(e_y=0.0, t_s=1.0), 0.3)
+    assert list(sc.samples) == [(1.0, 0.0)]
+
+
 # ---------------------------------------------------------------- the thread
 
 

@@ -83,6 +83,14 @@ class ServerProcess:
         log = open(self.log_path, "wb")  # noqa: SIM115 - the child writes to it until stop()
         self.proc = subprocess.Popen(cmd, cwd=self.workdir, env=env, stdout=log, stderr=subprocess.STDOUT)
         log.close()
+        try:
+            self._wait_ready()
+        except BaseException:
+            self.stop()
+            raise
+        return self
+
+    def _wait_ready(self) -> None:
         deadline = time.monotonic() + HEALTH_TIMEOUT_S
         while time.monotonic() < deadline:
             if self.proc.poll() is not None:
@@ -94,10 +102,11 @@ class ServerProcess:
                 pass
             time.sleep(0.2)
         else:
-            self.stop()
             raise RuntimeError(f"rownav serve did not answer /api/health in {HEALTH_TIMEOUT_S} s:\n{self.log_tail()}")
-        Api(self.base_url).wait_localized()
-        return self
+        try:
+            Api(self.base_url).wait_localized()
+        except AssertionError as exc:
+            raise RuntimeError(f"{exc}\n{self.log_tail()}") from None
 
     def log_tail(self, n: int = 40) -> str:
         if self.log_path is None or not self.log_path.exists():
@@ -215,7 +224,25 @@ def no_horizontal_scroll(page) -> tuple[int, int]:
     return page.evaluate("[document.documentElement.scrollWidth, window.innerWidth]")
 
 
+def segment_number(text: str) -> int | None:
+    """The active segment index shown in ``#status-segment`` ("approach · 0 of 16", "3 of 16")."""
+    import re
+
+    m = re.search(r"(\d+) of \d+", text or "")
+    return int(m.group(1)) if m else None
+
+
 # ------------------------------------------------------------------ pytest fixtures
+
+@pytest.fixture(scope="session")
+def h():
+    """The helpers above for the test modules (pytest's importlib mode cannot import conftest)."""
+    import types
+
+    return types.SimpleNamespace(TOKEN=TOKEN, GOOD_ROUTE=GOOD_ROUTE, PHONE=PHONE, DESKTOP=DESKTOP,
+                                 login=login, no_horizontal_scroll=no_horizontal_scroll,
+                                 segment_number=segment_number)
+
 
 @pytest.fixture(scope="session")
 def chromium_path() -> Path:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import csv
-import os
 from pathlib import Path
 
 import pytest
@@ -27,15 +26,8 @@ from drivers.streams import DecodeErrorRecord, Hwt905Decoder
 from nav.messages import ImuAccel, ImuAngle, ImuGyro
 
 
-def _testdata() -> Path | None:
-    for cand in (os.environ.get("ROWNAV_TESTDATA"), Path(__file__).resolve().parents[3] / "shared" / "testdata"):
-        if cand and (Path(cand) / "SOURCES.md").is_file():
-            return Path(cand)
-    return None
-
-
-TESTDATA = _testdata()
-needs_data = pytest.mark.skipif(TESTDATA is None, reason="shared testdata not found (set ROWNAV_TESTDATA)")
+# guaranteed beside the repository: tests/conftest.py fails the session when it is missing
+TESTDATA = Path(__file__).resolve().parents[3] / "shared" / "testdata"
 
 # the 9 real HWT905-TTL frames printed in the bsli-payload-project README (SOURCES.md)
 README_FRAMES = [bytes.fromhex(h) for h in (
@@ -88,7 +80,6 @@ def test_every_single_byte_change_breaks_the_checksum():
 # ------------------------------------------------------------------ the real frames
 
 
-@needs_data
 def test_readme_frames_match_the_collector_csv():
     rows = list(csv.DictReader((TESTDATA / "witmotion-bsli-payload-project/hwt905ttl_readme_frames.csv").open()))
     assert [bytes.fromhex(r["frame_hex"]) for r in rows] == README_FRAMES
@@ -117,7 +108,6 @@ def test_readme_frames_hand_values():
     assert decode_frame(README_FRAMES[0], 0.0) is None
 
 
-@needs_data
 def test_readme_stream_file_frames_in_any_chunking():
     data = (TESTDATA / "witmotion-bsli-payload-project/hwt905ttl_readme_frames.bin").read_bytes()
     assert data == b"".join(README_FRAMES)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import re
 from functools import reduce
 from operator import xor
@@ -22,15 +21,8 @@ from nav.localization.gates import gga_reasons_dual, gga_reasons_single
 from nav.messages import Gga
 
 
-def _testdata() -> Path | None:
-    for cand in (os.environ.get("ROWNAV_TESTDATA"), Path(__file__).resolve().parents[3] / "shared" / "testdata"):
-        if cand and (Path(cand) / "SOURCES.md").is_file():
-            return Path(cand)
-    return None
-
-
-TESTDATA = _testdata()
-needs_data = pytest.mark.skipif(TESTDATA is None, reason="shared testdata not found (set ROWNAV_TESTDATA)")
+# guaranteed beside the repository: tests/conftest.py fails the session when it is missing
+TESTDATA = Path(__file__).resolve().parents[3] / "shared" / "testdata"
 
 V1 = b"$GNGGA,123519.00,4250.000000,N,07630.000000,W,4,20,0.7,100.000,M,-30.000,M,0.8,0001*64"
 
@@ -234,7 +226,6 @@ GGA_COUNTS = {
 }
 
 
-@needs_data
 @pytest.mark.parametrize("name", sorted(GGA_COUNTS))
 def test_real_logs_decode_without_error(name):
     ggas_, errors = decode_file(TESTDATA / name)
@@ -242,7 +233,6 @@ def test_real_logs_decode_without_error(name):
     assert len(ggas_) == GGA_COUNTS[name]
 
 
-@needs_data
 def test_the_one_corrupt_line_is_reported_and_the_rest_decodes():
     path = TESTDATA / "pynmeagps/pygpsdata-nmeabadck2.log"
     ggas_, errors = decode_file(path)
@@ -264,7 +254,6 @@ def _tpvs(path: Path) -> dict[float, list[dict]]:
     return out
 
 
-@needs_data
 @pytest.mark.parametrize(
     "name", ["nmea-rtk", "nmea-fuzzy-cases", "unicore-um621", "skytraq-PX1172RH_DS", "ublox-f9p-hpnmea",
              "ublox-zed-f9p-nmea"]
@@ -286,7 +275,6 @@ def test_positions_match_gpsd_expected_tpv(name):
     assert matched >= 5
 
 
-@needs_data
 def test_first_fix_values_from_sources_md():
     rtk = decode_file(TESTDATA / "gpsd/nmea-rtk.log")[0][0]
     assert (rtk.lat_deg, rtk.lon_deg) == (pytest.approx(41.574965910, abs=1e-9), pytest.approx(-93.750571901, abs=1e-9))
@@ -303,7 +291,6 @@ def test_first_fix_values_from_sources_md():
     assert um981.lon_deg == pytest.approx(-2.240244526, abs=1e-10)
 
 
-@needs_data
 def test_dual_antenna_record_gga():
     rec = json.loads((TESTDATA / "xinjieinformatik-notebook/headinga_gga_rmc_rtk.json").read_text())
     gga = next(s["sentence"] for s in rec["sentences"] if s["sentence"].startswith("$GPGGA"))

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 from collections import Counter
 from pathlib import Path
 
@@ -15,15 +14,8 @@ from pyrtcm import RTCMReader
 from drivers.rtcm import RtcmFramer, encode_frame, frame_length
 
 
-def _testdata() -> Path | None:
-    for cand in (os.environ.get("ROWNAV_TESTDATA"), Path(__file__).resolve().parents[3] / "shared" / "testdata"):
-        if cand and (Path(cand) / "SOURCES.md").is_file():
-            return Path(cand)
-    return None
-
-
-TESTDATA = _testdata()
-needs_data = pytest.mark.skipif(TESTDATA is None, reason="shared testdata not found (set ROWNAV_TESTDATA)")
+# guaranteed beside the repository: tests/conftest.py fails the session when it is missing
+TESTDATA = Path(__file__).resolve().parents[3] / "shared" / "testdata"
 
 
 def crc24q(data: bytes) -> int:
@@ -53,7 +45,6 @@ COUNTS = {
 }
 
 
-@needs_data
 @pytest.mark.parametrize("name", sorted(COUNTS))
 def test_captures_frame_counts_and_every_frame_parses(name):
     data = (TESTDATA / name).read_bytes()
@@ -67,7 +58,6 @@ def test_captures_frame_counts_and_every_frame_parses(name):
             assert RTCMReader.parse(f.raw).identity.split("_")[0] == str(f.msg_type)
 
 
-@needs_data
 @pytest.mark.parametrize("name", ["rtcm3", "rtcm3.2", "rtcm3.bndm", "rtcm3_102x135"])
 def test_gpsd_expected_type_and_length_sequence(name):
     expected = []
@@ -79,7 +69,6 @@ def test_gpsd_expected_type_and_length_sequence(name):
     assert [(f.msg_type, len(f.raw) - 6) for f in out] == expected
 
 
-@needs_data
 def test_station_coordinates():
     out, _ = frames_of((TESTDATA / "gpsd/rtcm3.log").read_bytes())
     m = RTCMReader.parse(out[1].raw)  # the RTCM 3.0 standard's 1005 example
@@ -92,7 +81,6 @@ def test_station_coordinates():
     assert Counter(f.msg_type for f in out) == {t: 26 for t in (1005, 1077, 1087, 1097, 1127, 1230, 4072)}
 
 
-@needs_data
 def test_bad_crc_frame_is_rejected_and_the_rest_kept():
     good, _ = frames_of((TESTDATA / "pyrtcm/pygpsdata-MIXED-RTCM3.log").read_bytes())
     bad, fr = frames_of((TESTDATA / "pyrtcm/pygpsdata-MIXED-RTCM3BADCRC.log").read_bytes())

@@ -4,7 +4,6 @@ command replies, the real keelson logs and round trips."""
 from __future__ import annotations
 
 import json
-import os
 import zlib
 from pathlib import Path
 
@@ -30,15 +29,8 @@ from nav.localization.gates import heading_reasons
 from nav.messages import UniHeading
 
 
-def _testdata() -> Path | None:
-    for cand in (os.environ.get("ROWNAV_TESTDATA"), Path(__file__).resolve().parents[3] / "shared" / "testdata"):
-        if cand and (Path(cand) / "SOURCES.md").is_file():
-            return Path(cand)
-    return None
-
-
-TESTDATA = _testdata()
-needs_data = pytest.mark.skipif(TESTDATA is None, reason="shared testdata not found (set ROWNAV_TESTDATA)")
+# guaranteed beside the repository: tests/conftest.py fails the session when it is missing
+TESTDATA = Path(__file__).resolve().parents[3] / "shared" / "testdata"
 
 S1 = (b'#UNIHEADINGA,97,GPS,FINE,2190,365174000,0,0,18,12;SOL_COMPUTED,NARROW_INT,1.0000,90.0000,'
       b'10.0000,0.0000,0.1000,0.2000,"0",20,16,18,12,0,00,0,0*5cdb44d1')
@@ -117,7 +109,6 @@ def test_heading_is_taken_mod_360():
 # ------------------------------------------------------------------ real logs
 
 
-@needs_data
 def test_keelson_samples_all_decode_with_their_expected_values():
     path = TESTDATA / "keelson/UNIHEADING_samples.txt"
     exp = json.loads((TESTDATA / "keelson/UNIHEADING_samples.expected.json").read_text())
@@ -141,7 +132,6 @@ def test_keelson_samples_all_decode_with_their_expected_values():
     assert [b.gps_tow_ms - a.gps_tow_ms for a, b in zip(out, out[1:])] == [1000] * 64  # consecutive 1 Hz
 
 
-@needs_data
 def test_novatel_style_headinga_record():
     rec = json.loads((TESTDATA / "xinjieinformatik-notebook/headinga_gga_rmc_rtk.json").read_text())
     s = next(x for x in rec["sentences"] if x["sentence"].startswith("#HEADINGA"))

@@ -130,6 +130,17 @@ def test_imu_mounting_quantisation_and_noise():
     assert acc.az_mps2 == pytest.approx(9.8, abs=0.1) and gyr.wz_degps == pytest.approx(0.0, abs=0.3)
 
 
+def test_imu_values_survive_the_frames_exactly():
+    """Every simulated IMU value is on the grid the HWT905 decoder reads: bytes and values agree."""
+    from drivers import hwt905  # a test may cross the floors; nav.sim itself may not
+
+    s = Hwt905Sensor(CFG, np.random.default_rng(3))
+    msgs = [m for k in range(400) for m in s.sample(0.05 * k, 0.3, 1.0, 0.05, 0.2, NOMINAL)]
+    assert len(msgs) == 1200
+    for m in msgs:
+        assert hwt905.decode_frame(hwt905.encode(m), m.t_s) == m
+
+
 def test_imu_bias_random_walk_scale():
     finals = []
     for seed in range(60):

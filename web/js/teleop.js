@@ -11,6 +11,7 @@ import { $ } from "./ui.js";
 import { moveBlocker } from "./status.js";
 
 const SEND_PERIOD_MS = 100;      // 10 Hz while held
+const SEND_PERIOD_MIN_MS = 10;   // floor when the simulation runs faster than real time
 const IDLE_CLOSE_MS = 5000;      // give the lease back this long after the last release
 const DEADZONE = 0.12;           // fraction of the pad radius that means "nothing"
 const W_PER_V = 1.0;             // turn-rate scale: omega_max = this * speed setting (rad/s per m/s)
@@ -96,7 +97,9 @@ export function initTeleop(ctx) {
     ensureSocket();
     cmd = compute();
     send(cmd);
-    if (!sendTimer) sendTimer = setInterval(() => { cmd = compute(); send(cmd); render(); }, SEND_PERIOD_MS);
+    // the keyboard timeout runs on the robot's clock: at --sim-rate K it is K times shorter in wall time
+    const rate = Math.max(1, Number(ctx.status && ctx.status.sim_rate) || 1);
+    if (!sendTimer) sendTimer = setInterval(() => { cmd = compute(); send(cmd); render(); }, Math.max(SEND_PERIOD_MIN_MS, SEND_PERIOD_MS / rate));
     render();
   }
 

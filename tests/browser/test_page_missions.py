@@ -1,0 +1,52 @@
+"""Missions at phone and desktop size: a good file previews its 16 segments before anything is
+stored and saves; a file with a bad latitude on line 4 is refused naming line 4, stores nothing."""
+
+from __future__ import annotations
+
+import re
+
+from playwright.sync_api import expect
+
+
+def _open_missions(page, server, h):
+    h.login(page, server.base_url)
+    page.locator("#tab-missions").click()
+    expect(page.locator("#panel-missions")).to_be_visible()
+
+
+def test_good_file_previews_16_segments_then_saves(page, server, api, h, viewport):
+    _open_missions(page, server, h)
+    name = f"vineyard-{viewport['width']}"
+    before = len(api.get("/api/missions"))
+    page.locator("#mission-file").set_input_files(str(h.GOOD_ROUTE))
+    page.locator("#mission-name").fill(name)
+    summary = page.locator("#preview-summary")
+    # vineyard-199m.csv: 17 waypoints -> 16 target segments (CONTRACT.md Sec. 3), 199.6 m
+    expect(summary).to_contain_text("Valid: 17 waypoints, 16 segments, 199.6 m")
+    expect(page.locator("#preview-segments tr")).to_have_count(16)
+    expect(page.locator("#preview-errors li")).to_have_count(0)
+    assert len(api.get("/api/missions")) == before, "validation alone must store nothing"
+    save = page.locator("#save-mission")
+    expect(save).to_be_enabled()
+    save.click()
+    expect(page.locator("#toast")).to_contain_text(f'Mission "{name}" saved (16 segments)')
+    expect(page.locator("#mission-list")).to_contain_text(name)
+    stored = [m for m in api.get("/api/missions") if m["name"] == name]
+    assert len(stored) == 1 and len(stored[0]["segments"]) == 16
+
+
+def test_bad_latitude_on_line_4_is_refused_naming_the_line(page, server, api, h, tmp_path):
+    bad = tmp_path / "bad-latitude.csv"
+    # line 1 header, lines 2-3 good, line 4 a latitude outside [-90, 90]
+    bad.write_text("latitude,longitude\n42.877020,-77.031150\n42.877380,-77.031150\n"
+                   "142.877398,-77.031150\n42.877398,-77.031081\n")
+    _open_missions(page, server, h)
+    before = len(api.get("/api/missions"))
+    page.locator("#mission-file").set_input_files(str(bad))
+    expect(page.locator("#preview-summary")).to_contain_text("Not valid")
+    errors = page.locator("#preview-errors")
+    expect(errors).to_contain_text(re.compile(r"line 4\b", re.IGNORECASE))
+    expect(errors).to_contain_text("latitude")
+    expect(page.locator("#save-mission")).to_be_disabled()
+    expect(page.locator("#reason-save")).to_be_visible()
+    assert len(api.get("/api/missions")) == before, "a rejected file must store nothing"
