@@ -146,7 +146,7 @@ def wait_ready(base: str, token: str, proc: subprocess.Popen, timeout_s: float =
                         loop = st.get("loop") or {}
                         if loop.get("period_ms_p50") is not None:
                             return st
-                        last = "GET /api/status has no loop period statistics yet"
+                        last = f"GET /api/status has no loop period statistics yet (loop.cycles = {loop.get('cycles')})"
                     elif r.status_code == 404:  # routes exist from the start: this one never will
                         raise BenchLoopError("this server has no GET /api/status (the runtime is not wired)")
                     else:

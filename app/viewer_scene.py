@@ -371,6 +371,8 @@ class ViewerScene:
                 look_at, position = np.asarray(cam.look_at), np.asarray(cam.position)
             except AssertionError:  # the client has not reported its camera yet
                 continue
+            if not (np.any(look_at) or np.any(position)):  # the same, should asserts be off (python -O)
+                continue
             delta = robot - look_at
             if float(np.linalg.norm(delta)) >= _CAMERA_MIN_MOVE_M:
                 cam.position = position + delta  # viser moves look_at with position

@@ -143,6 +143,22 @@ def run_log_mcap(run_id: RunId, request: Request, session: SessionDep, _user: Vi
     return Response(data, media_type="application/octet-stream", headers=headers)
 
 
+class EventOut(BaseModel):
+    t: float = Field(description="run-log time, s")
+    from_state: str
+    to_state: str
+    reason: str
+    created_at: Any
+
+
+@router.get("/api/runs/{run_id}/events", responses=rc.responses(404))
+def run_events(run_id: RunId, request: Request, session: SessionDep, _user: ViewerDep) -> list[EventOut]:
+    """Every state transition of the run with its reason, in order."""
+    _stored(session, run_id)
+    return [EventOut(**{k: e[k] for k in ("t", "from_state", "to_state", "reason", "created_at")})
+            for e in stored_events(request.app.state.engine, run_id)]
+
+
 @router.get("/api/runs/{run_id}/trace", responses=rc.responses(404))
 def run_trace_route(run_id: RunId, request: Request, session: SessionDep, _user: ViewerDep) -> TraceOut:
     """``{"along", "e_y", "x", "y", "path"}`` for the page's plots (x, y and path in the run's

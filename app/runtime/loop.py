@@ -205,7 +205,10 @@ class ControlLoop:
                      "clock_skips": getattr(self.clock, "skips", 0)},
             "bridge": bridge,
             "feather": feedback,
-            "teleop": {"held": self.teleop_holder is not None},
+            "teleop": {"held": self.teleop_holder is not None,
+                       "stamp_s": None if self.teleop is None else self.teleop.stamp_s},
+            "default_command": None if self.default is None else {
+                "v": self.default.v_mps, "w": self.default.w_radps, "stamp_s": self.default.stamp_s},
             "t_s": t,
             **self.static_status,
             **self._slow,

@@ -230,6 +230,9 @@ class RunBook:
         c = self.ctx
         if c is None or not c.live or c.state in TERMINAL:
             return
+        if cyc.record.get("phase") != "paused":
+            # queued before this cycle's commit: the stored log shows the segment entered first
+            self.recorder.sample(c.run_id, self._row(c, cyc, t_s))
         for ev in cyc.events:
             if ev.kind == "segment_complete":
                 self._segment_done(c, ev.segments_done)
@@ -238,8 +241,6 @@ class RunBook:
         if self.follower.segment_index != c.segment_index and c.state not in TERMINAL:
             c.segment_index = self.follower.segment_index
             self.recorder.put("segment_index", c.run_id, c.segment_index)
-        if c.state != "paused" and (c.state not in TERMINAL or cyc.events):
-            self.recorder.sample(c.run_id, self._row(c, cyc, t_s))
         if c.fresh and not c.origin_saved and self.follower.mission_route is not None:
             c.origin_saved = True
             seg0 = self.follower.mission_route.segments[0]
@@ -284,7 +285,8 @@ class RunBook:
         c.requested_done = done
         c.token += 1
         c.pending[c.token] = (done, time.monotonic())
-        self.recorder.put("commit", c.run_id, done, self.follower.segment_index, c.token)
+        index = c.segment_count if self.follower.phase == "finished" else self.follower.segment_index
+        self.recorder.put("commit", c.run_id, done, index, c.token)
 
     def _check_commits(self, c: RunCtx, t_s: float) -> None:
         if not c.pending or c.state not in ("waiting", "aligning", "tracking", "holding"):

@@ -239,14 +239,15 @@ class Runtime:
                 s.flush()
                 run_id = run.id
             try:
-                self._submit("start", run_id=run_id, mission_id=mission_id, controller=controller, waypoints=wps)
+                answer = self._submit("start", run_id=run_id, mission_id=mission_id, controller=controller,
+                                      waypoints=wps)
             except RuntimeConflict:
                 with self.sessions() as s, s.begin():
                     row = s.get(Run, run_id)
                     if row is not None:
                         s.delete(row)
                 raise
-            return self.get_run(run_id)
+            return self._after(run_id, answer)
 
     def _precheck_start(self, first_wp: tuple[float, float]) -> None:
         """The loop decides; this only answers the obvious cases without writing anything."""
@@ -267,8 +268,7 @@ class Runtime:
 
     def pause(self, run_id: int) -> dict:
         self._check_run(run_id)
-        self._submit("pause", run_id=run_id)
-        return self.get_run(run_id)
+        return self._after(run_id, self._submit("pause", run_id=run_id))
 
     def abort(self, run_id: int) -> dict:
         run = self._check_run(run_id)
@@ -276,9 +276,8 @@ class Runtime:
             if run["state"] != "interrupted":
                 raise RuntimeConflict(409, f"run {run_id} is {run['state']}")
             self._abort_stored(run_id)
-        else:
-            self._submit("abort", run_id=run_id)
-        return self.get_run(run_id)
+            return self.get_run(run_id)
+        return self._after(run_id, self._submit("abort", run_id=run_id))
 
     def _abort_stored(self, run_id: int) -> None:
         with self.sessions() as s, s.begin():
@@ -292,8 +291,7 @@ class Runtime:
             run = self._check_run(run_id)
             st = self.status()
             if st.get("run_id") == run_id and st.get("state") != "interrupted":
-                self._submit("resume", run_id=run_id)
-                return self.get_run(run_id)
+                return self._after(run_id, self._submit("resume", run_id=run_id))
             if run["state"] != "interrupted":
                 raise RuntimeConflict(409, f"run {run_id} is {run['state']}; only a paused or interrupted run resumes")
             with self.sessions() as s:
@@ -304,8 +302,13 @@ class Runtime:
                         "segments_done": row.segments_done, "segment_index": row.segment_index,
                         "t_base_s": self._t_base(s, run_id), "started_epoch_s": row.started_at.timestamp(),
                         "origin": prov.get("waypoint_zero")}
-            self._submit("resume", run_id=run_id, interrupted=info)
-            return self.get_run(run_id)
+            return self._after(run_id, self._submit("resume", run_id=run_id, interrupted=info))
+
+    def _after(self, run_id: int, answer: dict) -> dict:
+        """The run as stored, with the state the loop answered (the snapshot is a cycle older)."""
+        out = self.get_run(run_id)
+        out["state"] = answer.get("state", out["state"])
+        return out
 
     def _t_base(self, s, run_id: int) -> float:
         t_sample = s.scalar(select(func.max(RunSample.t)).where(RunSample.run_id == run_id))

@@ -44,6 +44,8 @@ from nav.config import Config
 log = logging.getLogger("rownav.simworld")
 _HISTORY = 400  # truth samples kept for interpolation (>= 2 s at the world step)
 STUCK_READER_S = 1.0  # sim s: a reader this far behind no longer holds the clock back
+# ports read by their own device thread (the Feather's is read by the control loop every cycle)
+PACED_PORTS = ("gnss", "imu", "um982")
 
 
 @dataclass(frozen=True, slots=True)
@@ -281,11 +283,13 @@ class SimWorld:
         chunk a device reader has not read yet (a starved reader would otherwise see its bytes
         arrive late and the loop stale data), but never more than STUCK_READER_S (a dead reader
         must not freeze the simulation; the robot then stops for stale localization)."""
-        t = self.sb.t_s
-        for p in self.ptys.values():
-            oldest = p.oldest_unread_s()
-            if oldest is not None:
-                t = min(t, max(oldest, self.sb.t_s - STUCK_READER_S))
+        now = self.sb.t_s
+        t = now
+        for port in PACED_PORTS:
+            p = self.ptys.get(port)
+            oldest = None if p is None else p.oldest_unread_s()
+            if oldest is not None and now - oldest < STUCK_READER_S:
+                t = min(t, oldest)
         return t
 
     def save_pose(self) -> None:

@@ -106,16 +106,18 @@ def _constants(p: Problem) -> tuple:
     )  # fmt: skip
 
 
-def _forward_pass(k: tuple) -> Callable[[Sequence[float], "list | None"], float]:
-    """``forward(u, steps) -> J``: one pass of eq. (nmpc-dynamics) scoring eq. (nmpc-cost) over the
-    constants ``k`` of :func:`_constants`. With a list for ``steps`` it appends, per step j, the
-    quantities of q_{j+1} the adjoint sweep needs: (cos psi_j, sin psi_j, e_y, e_psi, gx, gy, s)."""
+def _forward_pass(k: tuple, kept: list | None) -> Callable[[Sequence[float]], float]:
+    """``cost(u) -> J``: one pass of eq. (nmpc-dynamics) scoring eq. (nmpc-cost) over the constants
+    ``k`` of :func:`_constants`. With a ``kept`` list, each pass leaves ``kept[:] = [u, steps]``,
+    per step j the quantities of q_{j+1} the adjoint sweep needs: (cos psi_j, sin psi_j, e_y,
+    e_psi, gx, gy, s). The one pass serves both the solver's cost and the plain objective."""
     (n_h, dt, sx0, sy0, sx1, sy1, a_ey, b_ey, sdx, sdy, s_off, psi_seg, inv_sc2, stage, final,
      q_s, r_v, r_w, r_dv, r_dw, x_init, y_init, psi_init, v_d, v_m1, w_m1) = k  # fmt: skip
     weights = (stage,) * (n_h - 1) + (final,)  # state weights on q_{j+1}; terminal ones on q_N
     cos, sin = math.cos, math.sin
 
-    def forward(u: Sequence[float], steps: list | None) -> float:
+    def cost(u: Sequence[float]) -> float:
+        steps: list | None = [] if kept is not None else None
         x, y, psi = x_init, y_init, psi_init
         vp, wp = v_m1, w_m1
         J = 0.0
@@ -144,9 +146,12 @@ def _forward_pass(k: tuple) -> Callable[[Sequence[float], "list | None"], float]
             J -= q_s * (0.0 if s_proj <= 0.0 else 1.0 if s_proj >= 1.0 else s_proj)
             if steps is not None:
                 steps.append((c, s, e_y, e_psi, gx, gy, s_proj))
+        if kept is not None:
+            kept[0] = u
+            kept[1] = steps
         return J
 
-    return forward
+    return cost
 
 
 def make_lazy(p: Problem) -> tuple[Callable[[Sequence[float]], float], Callable[[], list[float]]]:
@@ -158,15 +163,8 @@ def make_lazy(p: Problem) -> tuple[Callable[[Sequence[float]], float], Callable[
      q_s, r_v, r_w, r_dv, r_dw, x_init, y_init, psi_init, v_d, v_m1, w_m1) = k  # fmt: skip
     last = n_h - 1
     weights = (stage,) * last + (final,)
-    forward = _forward_pass(k)
     kept: list = [None, None]  # u, the per-step records of its forward pass
-
-    def cost(u: Sequence[float]) -> float:
-        steps: list = []
-        J = forward(u, steps)
-        kept[0] = u
-        kept[1] = steps
-        return J
+    cost = _forward_pass(k, kept)
 
     def grad() -> list[float]:
         u, steps = kept
@@ -241,9 +239,4 @@ def objective(
 
 def make_cost(p: Problem) -> Callable[[Sequence[float]], float]:
     """J(U) alone, keeping nothing: the plain objective, for finite differences and reports."""
-    forward = _forward_pass(_constants(p))
-
-    def cost(u: Sequence[float]) -> float:
-        return forward(u, None)
-
-    return cost
+    return _forward_pass(_constants(p), None)

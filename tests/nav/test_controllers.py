@@ -390,8 +390,9 @@ def test_registry_nmpc_unavailable(monkeypatch):
         make_controller("hybrid", Control())
 
 
-def test_registry_real_nmpc_if_present():
-    nmpc = pytest.importorskip("nav.controllers.nmpc")
+def test_registry_real_nmpc():
+    from nav.controllers import nmpc  # finished: an import error must fail here, never skip
+
     c = make_controller("nmpc", Control())
     assert isinstance(c, nmpc.NMPCController) and c.name == "nmpc" and isinstance(c, Controller)
 
