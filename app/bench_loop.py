@@ -247,12 +247,17 @@ def bench(seconds: float, clients: int, uploads: int = UPLOADS) -> dict:
     return summarize(cfg, seconds, clients, before, after, debug, load)
 
 
+def _delta(before: dict, after: dict, key: str) -> float | None:
+    a, b = after.get(key), before.get(key)
+    ok = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in (a, b))
+    return a - b if ok else None
+
+
 def summarize(cfg: Any, seconds: float, clients: int, before: dict, after: dict, debug: Any, load: dict) -> dict:
     target_ms = cfg.control.common.period_s * 1000.0
     lb, la = before.get("loop") or {}, after.get("loop") or {}
     obs = load["obs"]
-    cycles = (la.get("cycles") - lb.get("cycles")) if isinstance(la.get("cycles"), int) and \
-        isinstance(lb.get("cycles"), int) else None
+    cycles = _delta(lb, la, "cycles")
     if isinstance(debug, dict) and isinstance(debug.get("periods_ms"), list) and debug["periods_ms"]:
         periods = [float(p) for p in debug["periods_ms"]][-(cycles or len(debug["periods_ms"])):]
         source = "GET /api/debug/loop periods_ms"
@@ -260,8 +265,10 @@ def summarize(cfg: Any, seconds: float, clients: int, before: dict, after: dict,
         periods = periods_from_observations(obs)
         source = "consecutive cycles observed in GET /api/status (loop.cycles, t_s)"
     period = stats_ms(periods)
-    overruns = (la.get("overruns") - lb.get("overruns")) if isinstance(la.get("overruns"), int) and \
-        isinstance(lb.get("overruns"), int) else None
+    overruns = _delta(lb, la, "overruns")
+    skipped = _delta(lb, la, "clock_skipped_s")
+    rate = la.get("rate") if isinstance(la.get("rate"), (int, float)) else 1.0
+    expected = load["wall_s"] * rate * 1000.0 / target_ms
     lat = stats_ms(load["latencies_ms"])
     met = period["p99"] is not None and abs(period["p99"] - target_ms) <= GOAL_MS
     window_keys = ("period_ms_p50", "period_ms_p99", "overruns", "work_ms_p50", "work_ms_p99", "cycles", "lag_ms")
@@ -269,7 +276,8 @@ def summarize(cfg: Any, seconds: float, clients: int, before: dict, after: dict,
         "seconds": seconds, "clients": clients, "wall_s": load["wall_s"],
         "loop": {
             "target_period_ms": target_ms, "period_ms": period, "source": source,
-            "cycles": cycles, "observed_periods": len(periods), "overruns": overruns,
+            "cycles": cycles, "expected_cycles": expected, "observed_periods": len(periods), "overruns": overruns,
+            "clock_skipped_s": skipped, "clock_skips": _delta(lb, la, "clock_skips"),
             "server_window": {k: la.get(k) for k in window_keys if k in la},
         },
         "status": {"requests": lat["n"], "rate_per_s": lat["n"] / load["wall_s"] if load["wall_s"] > 0 else None,
@@ -295,7 +303,10 @@ def print_report(r: dict) -> None:
     cov = f"{lp['observed_periods']} periods of {lp['cycles']} cycles" if lp["cycles"] else f"{lp['observed_periods']} periods"
     print(f"  loop period ms      p50 {_f(p['p50'])}  p99 {_f(p['p99'])}  max {_f(p['max'])}   "
           f"(target {lp['target_period_ms']:g}; {cov})")
-    print(f"  overruns            {_f(lp['overruns'], 'd')} during the bench")
+    print(f"  overruns            {_f(lp['overruns'], 'd')} during the bench; cycles {_f(lp['cycles'], 'd')} of "
+          f"{lp['expected_cycles']:.0f} due by the wall clock"
+          + (f"; the sim clock skipped {lp['clock_skipped_s']:.2f} s ({lp['clock_skips']} stalls of the world thread)"
+             if lp.get("clock_skipped_s") else ""))
     w = lp["server_window"]
     if w:
         print(f"  server window       period p50 {_f(w.get('period_ms_p50'))}  p99 {_f(w.get('period_ms_p99'))}  "

@@ -14,6 +14,16 @@ condition when ``paper-table3.csv`` is found next to the route (or given with ``
 ``--json`` prints CONTRACT.md Sec. 1's shape; ``--plots DIR`` draws the results figure
 (:mod:`app.simeval_plots`). Errors (bad route file, unknown controller, bad options) are one
 line on stderr and exit code 2.
+
+JSON, beyond CONTRACT.md: per condition ``acquired``, ``overall_max`` (E_max), ``class_mae``
+(post-acquisition MAE on the segments of each eq. (hybrid) class: ``pid`` L >= 15 m, ``pp``
+3 < L < 15 m, ``nmpc`` L <= 3 m), ``tracking_only`` (MAE/P95/max without the in-place alignment
+turns), ``nmpc_solves``, ``nmpc_over_deadline``, ``nmpc_deadline_hits``, ``end_phases``,
+``decode_errors``, ``sim_s``, ``seeds``, ``paper`` (Table 3's row when found); at the top
+``cpu_s`` (CPU seconds of all runs), ``sim_to_wall``, ``seed``, ``jobs``, ``runs_per_condition``.
+``evaluated_m`` is the condition's cumulative post-acquisition distance (the paper's evaluated
+distance), ``nmpc_solve_ms`` the median / p95 over every NMPC solve of the condition (wall-clock
+ms on this host; the hybrid's NMPC segments included).
 """
 
 from __future__ import annotations

@@ -27,7 +27,7 @@ from fastapi import FastAPI, HTTPException, Request
 from fastapi.encoders import jsonable_encoder
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
-from sqlalchemy import select
+from sqlalchemy import func, select
 from sqlalchemy.exc import OperationalError
 from starlette.concurrency import run_in_threadpool
 from starlette.staticfiles import StaticFiles
@@ -37,7 +37,7 @@ from app.api import auth as auth_routes
 from app.api import health, missions, tokens
 from app.api import command, commissioning, runs, sim, status, teleop
 from app.db import make_engine, session_factory, upgrade
-from app.models import ACTIVE_RUN_STATES, Run, RunEvent, utcnow
+from app.models import ACTIVE_RUN_STATES, Run, RunEvent, RunSample
 from app.version import VERSION
 from nav.config import Config
 
@@ -67,7 +67,10 @@ def interrupt_stale_runs(sessions: Any) -> list[int]:
     with sessions() as s, s.begin():
         runs = list(s.scalars(select(Run).where(Run.state.in_(stale))))
         for run in runs:
-            t_s = (utcnow() - run.started_at).total_seconds()
+            # on the run log's time axis: where its rows and events stopped
+            t_s = max([t for t in (s.scalar(select(func.max(RunSample.t)).where(RunSample.run_id == run.id)),
+                                   s.scalar(select(func.max(RunEvent.t)).where(RunEvent.run_id == run.id)))
+                       if t is not None], default=0.0)
             s.add(RunEvent(run_id=run.id, t=t_s, from_state=run.state, to_state="interrupted",
                            reason="process_restart"))
             run.state = "interrupted"

@@ -25,7 +25,8 @@ route length / (min_speed_ratio v_ref) + ``sim.run.time_limit_margin_s``.
 NMPC deadline: on the robot a solve that overruns ``control.nmpc.deadline_ms`` (50 ms, wall
 clock) is cut short and a fallback applies. On the virtual clock nothing waits for a solve, and
 a wall-clock deadline would make a run depend on how busy the host is (a descheduled worker, or
-a vCPU the hypervisor took away, trips it: seen at 35-94 ms on a loaded 2-core VM) rather than
+a vCPU the hypervisor took away, trips it: wall solve times of 35-250 ms were seen on a loaded
+2-core VM, against ~0.2 ms median) rather than
 on its seed. So by default (``sim.run.nmpc_wall_deadline = False``) the deadline is lifted for
 the run and the solves that took longer than it are counted (``nmpc_over_deadline``); the
 reported solve times stay wall-clock milliseconds of this host.

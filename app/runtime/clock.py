@@ -59,7 +59,8 @@ class ScaledClock:
     monotonic; ``skipped_s`` totals what was skipped.
     """
 
-    def __init__(self, rate: float = 1.0, t0_s: float = 0.0, max_lead_s: float | None = None):
+    def __init__(self, rate: float = 1.0, t0_s: float = 0.0, max_lead_s: float | None = None,
+                 monotonic=time.monotonic):
         if not (math.isfinite(rate) and rate > 0):
             raise ValueError(f"sim rate must be a positive number, got {rate!r}")
         if max_lead_s is not None and not (max_lead_s > 0):
@@ -67,7 +68,8 @@ class ScaledClock:
         self.rate = float(rate)
         self.max_lead_s = max_lead_s
         self._t0_s = float(t0_s)
-        self._m0 = time.monotonic()
+        self._mono = monotonic
+        self._m0 = monotonic()
         self._debt_s = 0.0
         self._last_s = float(t0_s)
         self._pace_s: float | None = None
@@ -76,7 +78,7 @@ class ScaledClock:
         self._lock = threading.Lock()
 
     def now(self) -> float:
-        raw = self._t0_s + self.rate * (time.monotonic() - self._m0)
+        raw = self._t0_s + self.rate * (self._mono() - self._m0)
         with self._lock:
             t = raw - self._debt_s
             if self._pace_s is not None and self.max_lead_s is not None:

@@ -59,14 +59,19 @@ class BridgeIO:
     def watchdog(self, stop: threading.Event) -> None:
         """Poll when the control loop has not for a check period (the loop may be stalled)."""
         while not self.clock.wait(self.check_s, stop):
-            now = self.clock.now()
-            with self._lock:
-                if self.closed:
-                    return
-                if self._last_poll_s is None or now - self._last_poll_s >= self.check_s:
-                    self.runner.poll(now)
-                    self._last_poll_s = now
-                    self.watchdog_polls += 1
+            if not self.watchdog_step(self.clock.now()):
+                return
+
+    def watchdog_step(self, now: float) -> bool:
+        """One check at ``now``: poll the bridge if nobody did for ``check_s``; False once closed."""
+        with self._lock:
+            if self.closed:
+                return False
+            if self._last_poll_s is None or now - self._last_poll_s >= self.check_s - 1e-6:
+                self.runner.poll(now)
+                self._last_poll_s = now
+                self.watchdog_polls += 1
+            return True
 
     def close(self) -> None:
         """The final zero line (orderly shutdown), then the port is closed."""

@@ -179,7 +179,9 @@ def write_all(log: McapLog, rows: Iterable[Mapping[str, Any]], events: Iterable[
         log.info("provenance", provenance, 0.0)
     evs = sorted(events, key=lambda e: e["t"])
     i = 0
+    last_t = 0.0
     for r in rows:
+        last_t = r.get("t") or last_t
         while i < len(evs) and evs[i]["t"] <= (r.get("t") or 0.0):
             e = evs[i]
             log.event(e["t"], e["from_state"], e["to_state"], e["reason"])
@@ -187,8 +189,9 @@ def write_all(log: McapLog, rows: Iterable[Mapping[str, Any]], events: Iterable[
         log.cycles([row_values(r)])
     for e in evs[i:]:
         log.event(e["t"], e["from_state"], e["to_state"], e["reason"])
+        last_t = max(last_t, e["t"])
     if metrics is not None:
-        log.info("metrics", metrics, None)
+        log.info("metrics", metrics, last_t)
 
 
 class RunFiles:

@@ -66,14 +66,16 @@ class RunCtx:
     fresh: bool = True
     origin_saved: bool = False
     pause_override: str | None = None
+    started: bool = False  # the follower's start transition has been recorded
 
     def run_t(self, t_s: float) -> float:
         return t_s - self.t0_s + self.t_base_s
 
 
 class RunBook:
-    def __init__(self, cfg: Config, pipeline, recorder, world=None):
+    def __init__(self, cfg: Config, pipeline, recorder, world=None, wall=time.monotonic):
         self.cfg = cfg
+        self.wall = wall  # wall clock for the commit time-out (the database is wall-clock I/O)
         self.pipeline = pipeline
         self.follower = pipeline.follower
         self.front_end = pipeline.front_end
@@ -127,7 +129,8 @@ class RunBook:
                               requested_done=segments_done, reason="process_restart")
         return {"state": self.ctx.state}
 
-    def _a_start(self, t_s: float, run_id: int, mission_id: int, controller: str, waypoints: list) -> dict:
+    def _a_start(self, t_s: float, run_id: int, mission_id: int, controller: str, waypoints: list,
+                 started_epoch_s: float | None = None) -> dict:
         self._busy()
         state = self._valid_state(t_s)
         wps = self._project(waypoints)
@@ -137,7 +140,7 @@ class RunBook:
         except FollowerError as exc:
             raise _action_error(409, str(exc)) from None
         self.ctx = RunCtx(run_id, mission_id, controller, len(wps) - 1, t_s)
-        self.recorder.put("begin", run_id, time.time(), False)
+        self.recorder.put("begin", run_id, time.time() if started_epoch_s is None else started_epoch_s, False)
         return {"state": "waiting"}
 
     def _a_pause(self, t_s: float, run_id: int) -> dict:
@@ -259,8 +262,11 @@ class RunBook:
 
     def _transition(self, c: RunCtx, ev, t_s: float) -> None:
         frm, reason = ev.from_phase, ev.reason
-        if c.resumed_from_interrupt and frm == "idle":
-            frm, reason = "interrupted", "operator_resume"
+        if not c.started:  # the follower's start: from wherever its previous run left it
+            c.started = True
+            frm = "idle"
+            if c.resumed_from_interrupt:
+                frm, reason = "interrupted", "operator_resume"
         if ev.to_phase == "paused" and c.pause_override:
             reason, c.pause_override = c.pause_override, None
         self._event(c, ev.t_s, frm, ev.to_phase, reason)
@@ -284,7 +290,7 @@ class RunBook:
             return
         c.requested_done = done
         c.token += 1
-        c.pending[c.token] = (done, time.monotonic())
+        c.pending[c.token] = (done, self.wall())
         index = c.segment_count if self.follower.phase == "finished" else self.follower.segment_index
         self.recorder.put("commit", c.run_id, done, index, c.token)
 
@@ -292,7 +298,7 @@ class RunBook:
         if not c.pending or c.state not in ("waiting", "aligning", "tracking", "holding"):
             return
         oldest = min(w for _d, w in c.pending.values())
-        if time.monotonic() - oldest > self.cfg.safety.runs.commit_timeout_s:
+        if self.wall() - oldest > self.cfg.safety.runs.commit_timeout_s:
             c.pause_override = "persist_failed"
             try:
                 self.follower.pause(t_s=t_s)

@@ -237,10 +237,10 @@ class Runtime:
                           state="waiting", provenance=prov)
                 s.add(run)
                 s.flush()
-                run_id = run.id
+                run_id, started_epoch_s = run.id, run.started_at.timestamp()
             try:
                 answer = self._submit("start", run_id=run_id, mission_id=mission_id, controller=controller,
-                                      waypoints=wps)
+                                      waypoints=wps, started_epoch_s=started_epoch_s)
             except RuntimeConflict:
                 with self.sessions() as s, s.begin():
                     row = s.get(Run, run_id)

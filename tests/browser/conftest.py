@@ -11,6 +11,7 @@ The helpers at the top (``ServerProcess``, ``launch_chromium``, ``Api``) are pla
 
 from __future__ import annotations
 
+import math
 import os
 import socket
 import subprocess
@@ -22,6 +23,7 @@ from typing import Any
 
 import httpx
 import pytest
+from pyproj import Geod
 
 REPO = Path(__file__).resolve().parents[2]
 SHARED = Path(__file__).resolve().parents[3] / "shared"
@@ -177,17 +179,19 @@ class Api:
         self.place_at_route_start()
 
     def place_at_route_start(self) -> None:
-        """Put the simulated robot on waypoint 1 facing waypoint 2 (north): local x, y of the datum."""
-        s = self.status()
-        datum = s["datum"]
+        """Put the simulated robot at rest on waypoint 1 facing waypoint 2 (north, psi = pi/2).
+
+        ``/api/sim/pose`` takes the map frame (ENU at the session datum); east/north of the datum
+        come from the geodesic (azimuth clockwise from north: east = d sin az, north = d cos az),
+        exact enough at a few metres."""
+        datum = self.status()["datum"]
         lat0, lon0 = _route_start()
-        from pyproj import Geod
         az_deg, _, dist_m = Geod(ellps="WGS84").inv(datum["lon"], datum["lat"], lon0, lat0)
-        import math
-        x = dist_m * math.sin(math.radians(az_deg))
-        y = dist_m * math.cos(math.radians(az_deg))
-        self.post("/api/sim/pose", {"x": x, "y": y, "psi": math.pi / 2})
+        east_m = dist_m * math.sin(math.radians(az_deg))
+        north_m = dist_m * math.cos(math.radians(az_deg))
+        self.post("/api/sim/pose", {"x": east_m, "y": north_m, "psi": math.pi / 2})
         self.wait_sim_s(0.5)
+        self.wait_localized()
 
     def ensure_mission(self, name: str = "vineyard-199m") -> int:
         for m in self.get("/api/missions"):
@@ -235,7 +239,7 @@ def segment_number(text: str) -> int | None:
 # ------------------------------------------------------------------ pytest fixtures
 
 @pytest.fixture(scope="session")
-def h():
+def helpers():
     """The helpers above for the test modules (pytest's importlib mode cannot import conftest)."""
     import types
 
@@ -259,8 +263,10 @@ def server(tmp_path_factory, chromium_path) -> ServerProcess:
         srv.start()
     except RuntimeError as exc:
         pytest.fail(str(exc), pytrace=False)
-    yield srv
-    srv.stop()
+    try:
+        yield srv
+    finally:
+        srv.stop()
 
 
 @pytest.fixture(scope="session")

@@ -28,7 +28,8 @@ import conftest as harness  # noqa: E402  (the browser tests' helpers; plain fun
 from playwright.sync_api import expect, sync_playwright  # noqa: E402
 
 OUT_DEFAULT = harness.REPO / "docs" / "screenshots"
-SEGMENT_MIN = 2            # the status shot waits for this segment (after the first 40 m row)
+SEGMENT_MIN = 2            # the phone status shot waits for this segment (after the first 40 m row)
+SECOND_ROW = 5             # segment 5 is the second 40 m row: the laptop and 3-D shots are taken on it
 # the 3-D view's segment class colours (app/viewer_scene.CLASS_COLORS) and the trail's
 PATH_COLORS = {"pid": (47, 158, 68), "pp": (28, 126, 214), "nmpc": (232, 89, 12)}
 COLOR_TOL = 40             # per channel, for antialiased lines
@@ -45,6 +46,8 @@ def _context(browser, viewport):
 
 def _shoot(page, out: Path, name: str, full_page: bool = False) -> Path:
     path = out / f"{name}.png"
+    # a leftover one-line toast of an earlier step would cover the bottom of the screen
+    page.evaluate("() => { const t = document.querySelector('#toast'); if (t) t.hidden = true; }")
     page.screenshot(path=str(path), full_page=full_page)
     print(f"  {path.relative_to(harness.REPO) if path.is_relative_to(harness.REPO) else path}")
     return path
@@ -76,8 +79,7 @@ def phone_missions_preview(page, out: Path) -> None:
     page.locator("#mission-file").set_input_files(str(harness.GOOD_ROUTE))
     expect(page.locator("#preview-summary")).to_contain_text("16 segments")
     page.wait_for_timeout(300)  # the preview map draws after the answer
-    page.locator("#preview-summary").scroll_into_view_if_needed()
-    page.evaluate("document.querySelector('#mission-file').scrollIntoView({block: 'start'})")
+    page.evaluate("document.querySelector('#panel-missions h2').scrollIntoView({block: 'start'})")
     _shoot(page, out, "phone-missions-preview")
     page.locator("#save-mission").click()
     expect(page.locator("#toast")).to_contain_text("saved (16 segments)")
@@ -129,8 +131,7 @@ def phone_commissioning(page, out: Path) -> None:
     page.wait_for_timeout(1500)  # the turned pose reaches the status stream
     page.locator("#cm-yaw_left-finish").click()
     expect(page.locator("#cm-yaw_left-result")).to_contain_text("PASS")
-    page.evaluate("window.scrollTo(0, 0)")
-    card.scroll_into_view_if_needed()
+    expect(card).to_have_attribute("data-result", "pass")
     page.evaluate("document.querySelector('#panel-commissioning').scrollIntoView({block: 'start'})")
     page.wait_for_timeout(300)
     _shoot(page, out, "phone-commissioning")
@@ -146,7 +147,12 @@ def laptop_viser(browser_gl, viewer_port: int, out: Path) -> None:
                    return c && (c.getContext('webgl2') !== null || c.getContext('webgl') !== null); }""",
         timeout=30_000)
     assert ok, "no WebGL canvas in the 3-D view"
-    page.wait_for_timeout(6000)  # the scene arrives over the viewer's websocket, the trail grows
+    page.wait_for_timeout(2500)  # the scene arrives over the viewer's websocket, the trail grows
+    # viser warns that WebGL runs in software (SwiftShader, no GPU here): close that notice
+    notice = page.locator(".mantine-Notification-root").filter(has_text="Software WebGL")
+    if notice.count():
+        notice.locator("button").first.click()
+        expect(notice).to_have_count(0)
     path = _shoot(page, out, "laptop-viser")
     counts = {name: _count_colour_pixels(path, rgb) for name, rgb in PATH_COLORS.items()}
     print(f"    path pixels by class colour: {counts}")
@@ -189,9 +195,10 @@ def main(argv: list[str] | None = None) -> int:
                 laptop_ctx = _context(browser, harness.DESKTOP)
                 laptop = laptop_ctx.new_page()
                 harness.login(laptop, base)
-                wait_tracking_on_segment(laptop, SEGMENT_MIN + 1)
+                wait_tracking_on_segment(laptop, SECOND_ROW)
                 laptop.wait_for_timeout(500)  # the run map redraws at 4 Hz
-                _shoot(laptop, out, "laptop-run")
+                wait_tracking_on_segment(laptop, SECOND_ROW)
+                _shoot(laptop, out, "laptop-run", full_page=True)
 
                 laptop_viser(browser_gl, srv.viewer_port, out)
 

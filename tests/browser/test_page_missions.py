@@ -8,17 +8,17 @@ import re
 from playwright.sync_api import expect
 
 
-def _open_missions(page, server, h):
-    h.login(page, server.base_url)
+def _open_missions(page, server, helpers):
+    helpers.login(page, server.base_url)
     page.locator("#tab-missions").click()
     expect(page.locator("#panel-missions")).to_be_visible()
 
 
-def test_good_file_previews_16_segments_then_saves(page, server, api, h, viewport):
-    _open_missions(page, server, h)
+def test_good_file_previews_16_segments_then_saves(page, server, api, helpers, viewport):
+    _open_missions(page, server, helpers)
     name = f"vineyard-{viewport['width']}"
     before = len(api.get("/api/missions"))
-    page.locator("#mission-file").set_input_files(str(h.GOOD_ROUTE))
+    page.locator("#mission-file").set_input_files(str(helpers.GOOD_ROUTE))
     page.locator("#mission-name").fill(name)
     summary = page.locator("#preview-summary")
     # vineyard-199m.csv: 17 waypoints -> 16 target segments (CONTRACT.md Sec. 3), 199.6 m
@@ -35,12 +35,12 @@ def test_good_file_previews_16_segments_then_saves(page, server, api, h, viewpor
     assert len(stored) == 1 and len(stored[0]["segments"]) == 16
 
 
-def test_bad_latitude_on_line_4_is_refused_naming_the_line(page, server, api, h, tmp_path):
+def test_bad_latitude_on_line_4_is_refused_naming_the_line(page, server, api, helpers, tmp_path):
     bad = tmp_path / "bad-latitude.csv"
     # line 1 header, lines 2-3 good, line 4 a latitude outside [-90, 90]
     bad.write_text("latitude,longitude\n42.877020,-77.031150\n42.877380,-77.031150\n"
                    "142.877398,-77.031150\n42.877398,-77.031081\n")
-    _open_missions(page, server, h)
+    _open_missions(page, server, helpers)
     before = len(api.get("/api/missions"))
     page.locator("#mission-file").set_input_files(str(bad))
     expect(page.locator("#preview-summary")).to_contain_text("Not valid")

@@ -15,8 +15,8 @@ POSE_STILL_M = 0.05     # measured pose over 1 s sim at rest: GNSS noise only (s
 TRUTH_STILL_M = 0.005   # the simulator's true pose at rest
 
 
-def _shown_segment(page, h) -> int | None:
-    return h.segment_number(page.locator("#status-segment").inner_text())
+def _shown_segment(page, helpers) -> int | None:
+    return helpers.segment_number(page.locator("#status-segment").inner_text())
 
 
 def _wait_shown_segment_at_least(page, k: int, timeout_ms: float = 30_000) -> None:
@@ -30,10 +30,10 @@ def _xy(s: dict, key: str = "pose") -> tuple[float, float]:
     return p["x"], p["y"]
 
 
-def test_start_advance_pause_resume_abort(page, server, api, h):
+def test_start_advance_pause_resume_abort(page, server, api, helpers):
     api.reset()
     mission_id = api.ensure_mission()
-    h.login(page, server.base_url)
+    helpers.login(page, server.base_url)
     page.locator("#mission-select").select_option(str(mission_id))
     page.locator("#controller-select").select_option("hybrid")
     start = page.locator("#btn-start")
@@ -63,7 +63,7 @@ def test_start_advance_pause_resume_abort(page, server, api, h):
     assert s1["state"] == "paused"
     assert math.dist(_xy(s), _xy(s1)) < POSE_STILL_M
     assert math.dist(_xy(s, "truth"), _xy(s1, "truth")) < TRUTH_STILL_M
-    shown = _shown_segment(page, h)
+    shown = _shown_segment(page, helpers)
     assert shown == paused_segment, f"page shows segment {shown}, robot paused on {paused_segment}"
 
     # resume: the primary button names the segment; the run advances again

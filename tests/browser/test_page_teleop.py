@@ -15,9 +15,9 @@ HOLD_SAMPLES = 40       # status reads while the key is held (~1 s wall)
 KEYBOARD_SHARE_MIN = 0.9
 
 
-def test_w_held_drives_forward_and_release_stops(page, server, api, h):
+def test_w_held_drives_forward_and_release_stops(page, server, api, helpers):
     api.reset()
-    h.login(page, server.base_url)
+    helpers.login(page, server.base_url)
     page.locator("#tab-teleop").click()
     expect(page.locator("#panel-teleop")).to_be_visible()
     expect(page.locator("#reason-teleop")).to_be_hidden()   # operator, live link: the pad is enabled

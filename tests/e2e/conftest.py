@@ -158,6 +158,17 @@ class Server:
         raise AssertionError(f"timed out waiting for {what}; last status: state={st and st.get('state')} "
                              f"reason={st and st.get('reason')} loc={st and st.get('localization', {}).get('reasons')}")
 
+    def wait_run(self, run_id: int, pred, what: str, timeout_s: float = 30.0) -> dict:
+        """Poll GET /api/runs/{id} until ``pred(run)`` (the recorder writes off the control thread)."""
+        deadline = time.monotonic() + timeout_s
+        run = None
+        while time.monotonic() < deadline:
+            run = self.client.get(f"/api/runs/{run_id}").json()
+            if pred(run):
+                return run
+            time.sleep(0.05)
+        raise AssertionError(f"timed out waiting for {what}; run: state={run and run.get('state')}")
+
     def wait_sim_s(self, dt_s: float) -> dict:
         t0 = self.status()["t_s"]
         return self.wait(lambda s: s["t_s"] >= t0 + dt_s, f"{dt_s} s of simulated time")

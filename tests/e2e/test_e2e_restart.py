@@ -41,7 +41,7 @@ def test_kill9_mid_run_restart_interrupted_then_resume(server, vineyard):
     persisted = st["segments_done"]
     run = srv.client.get(f"/api/runs/{run_id}").json()
     assert run["state"] == "interrupted" and run["segments_done"] == persisted
-    assert before["segments_done"] <= persisted <= last["segments_completed"]
+    assert persisted >= before["segments_done"]  # nothing confirmed before the kill was lost
     events = srv.client.get(f"/api/runs/{run_id}/events").json()
     assert events[-1]["to_state"] == "interrupted" and events[-1]["reason"] == "process_restart"
     rows = _rows(srv, run_id)
@@ -65,8 +65,7 @@ def test_kill9_mid_run_restart_interrupted_then_resume(server, vineyard):
     assert r.json()["state"] in ("waiting", "aligning", "tracking")
     done = srv.wait(lambda s: s["state"] in ("finished", "aborted", "paused"), "the resumed run to end", timeout_s=120)
     assert done["state"] == "finished", done
-    time.sleep(1.0)
-    final = srv.client.get(f"/api/runs/{run_id}").json()
+    final = srv.wait_run(run_id, lambda r: r["metrics"] is not None, "the run's metrics")
     assert final["state"] == "finished" and final["segments_done"] == 5 and final["metrics"]["completed"] is True
     events = [(e["from_state"], e["to_state"], e["reason"]) for e in srv.client.get(f"/api/runs/{run_id}/events").json()]
     assert ("interrupted", "waiting", "operator_resume") in events

@@ -135,9 +135,7 @@ def test_vineyard_hybrid_run_with_dropout_pause_and_teleop(server):
     # ---- to the end
     done = srv.wait(lambda s: s["state"] in ("finished", "aborted", "paused"), "the run to end", timeout_s=150)
     assert done["state"] == "finished", done
-    srv.wait(lambda s: True, "")
-    time.sleep(1.0)  # the recorder writes the metrics right after the final cycle
-    final = srv.client.get(f"/api/runs/{run['id']}").json()
+    final = srv.wait_run(run["id"], lambda r: r["metrics"] is not None, "the run's metrics")
     assert final["state"] == "finished" and final["segments_done"] == 16 and final["ended_at"]
     m = final["metrics"]
     assert m["completed"] is True and m["n"] > 1000 and m["evaluated_m"] > 150

@@ -1,0 +1,95 @@
+"""The simulated world behind pseudo-terminals, stepped by hand, and its pose across restarts."""
+
+from __future__ import annotations
+
+import math
+import os
+
+import pytest
+
+from app.runtime.simstate import PoseStore, SavedPose, pose_path
+from app.runtime.simworld import SimWorld
+from drivers.streams import make_decoder
+from nav.config import Config
+from nav.messages import Gga
+
+
+class Clock:
+    rate = 1.0
+
+    def __init__(self):
+        self.t = 0.0
+        self.paced = []
+
+    def now(self):
+        return self.t
+
+    def pace(self, t):
+        self.paced.append(t)
+
+
+def _read_all(fd) -> bytes:
+    out = b""
+    while True:
+        try:
+            chunk = os.read(fd, 65536)
+        except BlockingIOError:
+            return out
+        if not chunk:
+            return out
+        out += chunk
+
+
+def test_pose_store_round_trip_and_bad_files(tmp_path):
+    store = PoseStore(pose_path(tmp_path / "r.db"))
+    assert store.path.name == "r.db.simpose.json" and store.load() is None  # fresh database
+    assert store.save(SavedPose(42.8770, -77.0311, 1.25, 3.0))
+    assert store.load() == SavedPose(42.8770, -77.0311, 1.25, 3.0)
+    store.path.write_text("{not json")
+    assert store.load() is None and "unusable" in store.last_error
+    store.path.write_text('{"lat_deg": 95, "lon_deg": 0, "psi_rad": 0}')
+    assert store.load() is None and "out of range" in store.last_error
+
+
+def test_world_writes_real_bytes_reads_the_bridge_and_paces_the_clock(tmp_path):
+    cfg = Config()  # dual: the UM982 and the Feather ports
+    clock = Clock()
+    world = SimWorld(cfg, clock, PoseStore(tmp_path / "pose.json"))
+    try:
+        assert set(world.ptys) == {"um982", "feather"} and world.restored is False
+        um982 = os.open(world.slave_path("um982"), os.O_RDWR | os.O_NONBLOCK)
+        feather = os.open(world.slave_path("feather"), os.O_RDWR | os.O_NONBLOCK)
+        for k in range(1, 6):
+            clock.t = 0.1 * k
+            world.step(clock.t)
+        # bytes written but not read yet: the clock is held at the oldest unread chunk
+        assert clock.paced[-1] < world.sb.t_s - 0.05
+        msgs = make_decoder("um982").feed(_read_all(um982), 0.5)
+        ggas = [m for m in msgs if isinstance(m, Gga)]
+        assert len(ggas) >= 4 and ggas[0].quality == 4
+        assert abs(ggas[0].lat_deg - cfg.sim.start_lat_deg) < 1e-6  # fresh database: the start position
+        world.step(0.55)
+        # the old chunks are read; only the epoch-0.5 GGA just written (0.5 s + 30 ms latency) holds
+        assert clock.paced[-1] == pytest.approx(0.53)
+        _read_all(um982)
+        world.step(0.56)
+        assert clock.paced[-1] == world.sb.t_s  # everything read: no hold-back
+        os.write(feather, b"0.500000,0.100000\n")
+        world.step(0.6)
+        tap = world.status()["feather_rx"]
+        assert (tap["v"], tap["w"], tap["zero_since_s"]) == (0.5, 0.1, None)
+        os.write(feather, b"0.000000,0.000000\n")
+        world.step(0.7)
+        assert world.status()["feather_rx"]["zero_since_s"] == world.clock_time(0.7)
+        world.save_pose()
+        os.close(um982)
+        os.close(feather)
+    finally:
+        world.close()
+    again = SimWorld(cfg, Clock(), PoseStore(tmp_path / "pose.json"))
+    try:
+        assert again.restored is True
+        tr, tr0 = again.truth, world.truth
+        assert math.hypot(tr.x_m - tr0.x_m, tr.y_m - tr0.y_m) < 1e-3 and abs(tr.psi_rad - tr0.psi_rad) < 1e-9
+    finally:
+        again.close()
