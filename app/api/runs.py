@@ -23,7 +23,7 @@ from app.api.trace import run_trace
 from app.models import TERMINAL_RUN_STATES, Run
 from app.runtime import run_public
 from app.runtime.recorder import stored_events, stored_rows
-from app.runtime.runlog import render_csv, render_mcap
+from app.runtime.runlog import complete_file, render_csv, render_mcap
 
 router = APIRouter(tags=["runs"])
 RunId = Annotated[int, Path(ge=1, le=MAX_ID)]
@@ -108,11 +108,11 @@ def get_run(run_id: RunId, session: SessionDep, runtime: RuntimeDep, _user: View
 
 
 def _finished_file(request: Request, run: Run, name: str) -> FsPath | None:
-    """The run's own file once the run has ended (complete); else None (built from the database)."""
+    """The run's own file once the recorder finalised it at the run's end; else None (the log is
+    then built from the database, which always has every stored row)."""
     if run.state not in TERMINAL_RUN_STATES:
         return None
-    path = FsPath(request.app.state.db_path).parent / "runs" / str(run.id) / name
-    return path if path.is_file() else None
+    return complete_file(FsPath(request.app.state.db_path).parent / "runs" / str(run.id), name)
 
 
 @router.get("/api/runs/{run_id}/log.csv", response_class=Response, responses={

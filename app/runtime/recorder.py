@@ -315,6 +315,11 @@ class Recorder:
     def _do_end(self, run_id: int, state: str) -> None:
         self._flush(run_id)
         self._retry_commits(force=True)
+        if run_id not in self._files:  # ended without being driven by this process (interrupted, aborted)
+            with self.sessions() as s:
+                run = s.get(Run, run_id)
+                epoch = run.started_at.timestamp() if run is not None else time.time()
+            self._do_begin(run_id, epoch, True)
         rows = stored_rows(self.engine, run_id)
         metrics = metrics_from_rows(rows, state == "finished", self.cfg) if rows else None
         with self.sessions() as s, s.begin():
@@ -322,7 +327,7 @@ class Recorder:
         files = self._files.pop(run_id, None)
         if files is not None:
             files.mcap.info("metrics", metrics or {}, rows[-1]["t"] if rows else None)
-            files.close()
+            files.close(complete=True)
 
     def _do_close_files(self, run_id: int) -> None:
         self._flush(run_id)

@@ -37,6 +37,7 @@ _TEXT_COLUMNS = {"phase", "controller", "source", "reasons", "nmpc_status"}
 CYCLE_TOPIC = "/rownav/cycle"
 EVENT_TOPIC = "/rownav/events"
 RUN_TOPIC = "/rownav/run"
+COMPLETE = "COMPLETE"  # marker file: the run ended and both files were closed with it
 
 
 def _num_schema() -> dict:
@@ -221,7 +222,8 @@ class RunFiles:
         self.mcap.flush()
         self._mcap_fh.flush()
 
-    def close(self) -> None:
+    def close(self, complete: bool = False) -> None:
+        """Close both files; ``complete`` (the run ended) leaves the marker :data:`COMPLETE`."""
         if self.closed:
             return
         self.closed = True
@@ -230,3 +232,11 @@ class RunFiles:
             self.mcap.finish()
         finally:
             self._mcap_fh.close()
+        if complete:
+            (self.dir / COMPLETE).write_text("the run ended; log.csv and log.mcap are final\n")
+
+
+def complete_file(run_dir: Path, name: str) -> Path | None:
+    """``run_dir/name`` when the run's files were finalised at its end, else None."""
+    path = run_dir / name
+    return path if (run_dir / COMPLETE).is_file() and path.is_file() else None

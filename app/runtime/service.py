@@ -25,7 +25,7 @@ from sqlalchemy import func, select
 
 from app.api import mission_store
 from app.db import make_engine, session_factory
-from app.models import ACTIVE_RUN_STATES, Mission, Run, RunEvent, RunSample, utcnow
+from app.models import ACTIVE_RUN_STATES, Mission, Run, RunEvent, RunSample
 from app.runtime.clock import MonotonicClock, ScaledClock
 from app.runtime.devices import build_devices
 from app.runtime.loop import ActionError, ControlLoop
@@ -276,15 +276,15 @@ class Runtime:
             if run["state"] != "interrupted":
                 raise RuntimeConflict(409, f"run {run_id} is {run['state']}")
             self._abort_stored(run_id)
-            return self.get_run(run_id)
+            return self._after(run_id, {"state": "aborted"})
         return self._after(run_id, self._submit("abort", run_id=run_id))
 
     def _abort_stored(self, run_id: int) -> None:
-        with self.sessions() as s, s.begin():
-            row = s.get(Run, run_id)
-            s.add(RunEvent(run_id=run_id, t=self._t_base(s, run_id), from_state=row.state, to_state="aborted",
-                           reason="operator_abort"))
-            row.state, row.ended_at = "aborted", utcnow()
+        """An interrupted run that is not the loop's current one: ended by the recorder alone."""
+        with self.sessions() as s:
+            t_s = self._t_base(s, run_id)
+        self.recorder.put("event", run_id, t_s, "interrupted", "aborted", "operator_abort")
+        self.recorder.put("end", run_id, "aborted")
 
     def resume(self, run_id: int) -> dict:
         with self._lock:

@@ -89,6 +89,7 @@ def test_recorder_commits_after_the_rows_and_ends_with_metrics_and_files(tmp_pat
     assert topics.count("/rownav/run") == 2 and topics[0] == "/rownav/run"  # provenance first
     summary = make_reader((files / "log.mcap").open("rb")).get_summary()
     assert summary is not None and summary.statistics.message_count == 44  # a finished file
+    assert (files / "COMPLETE").is_file()
 
 
 def test_resume_rebuilds_the_files_from_the_database(tmp_path):
@@ -109,6 +110,27 @@ def test_resume_rebuilds_the_files_from_the_database(tmp_path):
     rec.stop()
     rows = list(csv.DictReader((tmp_path / "runs" / "1" / "log.csv").open()))
     assert [float(r["t"]) for r in rows] == [0.0, 0.1, 0.2, 0.30000000000000004, 0.4, 1.0]
+    assert not (tmp_path / "runs" / "1" / "COMPLETE").exists()  # not ended: served from the database
+
+
+def test_ending_a_run_this_process_never_drove_rebuilds_and_finalises_its_files(tmp_path):
+    engine = _db(tmp_path)
+    rec = Recorder(Config(), engine, tmp_path / "runs", lambda *a: None)
+    rec.start()
+    rec.put("begin", 1, 1.7e9, False)
+    for k in range(3):
+        rec.sample(1, _record(0.1 * k, 1, 0.0, 0.1 * k))
+    rec.stop()
+    (tmp_path / "runs" / "1" / "log.mcap").write_bytes(b"\x89MCAP0\r\n torn")  # kill -9 left it unfinished
+    rec = Recorder(Config(), engine, tmp_path / "runs", lambda *a: None)
+    rec.start()
+    rec.put("event", 1, 0.3, "interrupted", "aborted", "operator_abort")
+    rec.put("end", 1, "aborted")
+    rec.stop()
+    files = tmp_path / "runs" / "1"
+    assert (files / "COMPLETE").is_file()
+    topics = [ch.topic for _s, ch, _m in make_reader((files / "log.mcap").open("rb")).iter_messages()]
+    assert topics.count("/rownav/cycle") == 3 and topics.count("/rownav/events") == 1
 
 
 def test_render_mcap_merges_events_in_time_order():
