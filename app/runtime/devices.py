@@ -187,6 +187,9 @@ def build_devices(cfg: Config, clock: Clock, *, sim: bool, pose_store: PoseStore
             from drivers.ntrip import NtripClient
 
             ntrip = NtripClient(cfg.ntrip, um982.write_corrections, um982.latest_gga_sentence)
+    if world is not None:  # the world paces its clock by what each reader has read
+        for reader in readers:
+            world.consumed[reader.name] = (lambda tr=reader.transport: tr.bytes_in)
     b = cfg.safety.bridge
     runner = BridgeRunner(Bridge(b), _serial(rc.feather, url("feather"), clock, "feather"), FeatherDecoder(),
                           on_feedback=inbox.put)

@@ -21,12 +21,9 @@ from __future__ import annotations
 
 import collections
 import errno
-import fcntl
 import logging
 import os
 import select
-import struct
-import termios
 import threading
 import tty
 from concurrent.futures import Future
@@ -73,13 +70,10 @@ class _Pty:
         self.bytes_in = 0
         self._unread: collections.deque[tuple[float, int]] = collections.deque()  # (chunk time, bytes_out after it)
 
-    def oldest_unread_s(self) -> float | None:
-        """World time of the oldest chunk the host's reader has not read yet (None: all read)."""
-        try:
-            pending = struct.unpack("i", fcntl.ioctl(self.slave, termios.FIONREAD, b"\0\0\0\0"))[0]
-        except OSError:
-            return None
-        consumed = self.bytes_out - pending
+    def oldest_unread_s(self, consumed: int) -> float | None:
+        """World time of the oldest chunk not yet read, given the bytes the host's reader has read
+        from the slave so far (None: all read). The reader's own count is exact; the kernel's
+        FIONREAD is not (bytes still in the pty's flip buffer are missing from it)."""
         q = self._unread
         while q and q[0][1] <= consumed:
             q.popleft()
@@ -173,6 +167,8 @@ class SimWorld:
         self._truth = self._read_truth()
         self._last_emit_s: dict[str, float] = {}
         self.feather = _FeatherTap()
+        # port -> bytes its host reader has read (set by app.runtime.devices); paces the clock
+        self.consumed: dict[str, Callable[[], int]] = {}
         self._next_save_s = 0.0
         self.errors = 0
         self.last_error = ""
@@ -286,8 +282,10 @@ class SimWorld:
         now = self.sb.t_s
         t = now
         for port in PACED_PORTS:
-            p = self.ptys.get(port)
-            oldest = None if p is None else p.oldest_unread_s()
+            p, probe = self.ptys.get(port), self.consumed.get(port)
+            if p is None or probe is None:
+                continue
+            oldest = p.oldest_unread_s(probe())
             if oldest is not None and now - oldest < STUCK_READER_S:
                 t = min(t, oldest)
         return t

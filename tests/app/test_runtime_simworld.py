@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import os
+import select
 
 import pytest
 
@@ -28,16 +29,32 @@ class Clock:
         self.paced.append(t)
 
 
+READ = {"bytes": 0}  # what the test's "reader" has read (the device readers count it the same way)
+
+
 def _read_all(fd) -> bytes:
     out = b""
     while True:
         try:
             chunk = os.read(fd, 65536)
         except BlockingIOError:
-            return out
+            break
         if not chunk:
-            return out
+            break
         out += chunk
+    READ["bytes"] += len(out)
+    return out
+
+
+def _drain(fd, pty) -> bytes:
+    """Read until every byte the world wrote is read (the kernel moves pty bytes asynchronously)."""
+    out = b""
+    for _ in range(500):
+        out += _read_all(fd)
+        if READ["bytes"] >= pty.bytes_out:
+            return out
+        select.select([fd], [], [], 0.01)
+    raise AssertionError("the pty did not deliver what was written")
 
 
 def test_pose_store_round_trip_and_bad_files(tmp_path):
@@ -59,19 +76,22 @@ def test_world_writes_real_bytes_reads_the_bridge_and_paces_the_clock(tmp_path):
         assert set(world.ptys) == {"um982", "feather"} and world.restored is False
         um982 = os.open(world.slave_path("um982"), os.O_RDWR | os.O_NONBLOCK)
         feather = os.open(world.slave_path("feather"), os.O_RDWR | os.O_NONBLOCK)
+        READ["bytes"] = 0
+        world.consumed["um982"] = lambda: READ["bytes"]
         for k in range(1, 6):
             clock.t = 0.1 * k
             world.step(clock.t)
-        # bytes written but not read yet: the clock is held at the oldest unread chunk
-        assert clock.paced[-1] < world.sb.t_s - 0.05
-        msgs = make_decoder("um982").feed(_read_all(um982), 0.5)
+        # bytes written but not read yet: the clock is held at the oldest unread chunk (the
+        # epoch-0 GGA leaves at 0 s + 30 ms latency)
+        assert clock.paced[-1] == pytest.approx(0.03)
+        msgs = make_decoder("um982").feed(_drain(um982, world.ptys["um982"]), 0.5)
         ggas = [m for m in msgs if isinstance(m, Gga)]
         assert len(ggas) >= 4 and ggas[0].quality == 4
         assert abs(ggas[0].lat_deg - cfg.sim.start_lat_deg) < 1e-6  # fresh database: the start position
         world.step(0.55)
         # the old chunks are read; only the epoch-0.5 GGA just written (0.5 s + 30 ms latency) holds
         assert clock.paced[-1] == pytest.approx(0.53)
-        _read_all(um982)
+        _drain(um982, world.ptys["um982"])
         world.step(0.56)
         assert clock.paced[-1] == world.sb.t_s  # everything read: no hold-back
         os.write(feather, b"0.500000,0.100000\n")

@@ -8,18 +8,14 @@
 //   ey_sign          on a short test line, e_y > 0 with the robot on its left, < 0 on its right (eq. cte)
 
 import { api } from "./api.js";
-import { $, gate, toast, busy, fmtTime } from "./ui.js";
-import { wrapRad, deg, crossTrack, circularMean, courseYaw } from "./geom.js";
+import { $, $$, gate, toast, busy, fmtTime } from "./ui.js";
+import { wrapRad, deg, rad, crossTrack, circularMean, courseYaw } from "./geom.js";
 import { eyText } from "./status.js";
+import { LIMITS } from "./limits.js";
 
-// Acceptance limits of the checks (stored in each result's readings so a record is auditable).
-const YAW_MIN_TURN_DEG = 20;     // a hand turn must show at least this much, with the right sign
-const FORWARD_MIN_M = 2.0;       // drive at least this far for a usable course over ground
-const HEADING_TOL_DEG = 10;      // = localization.heading_check.max_disagreement_deg default
-const DATUM_WATCH_S = 30;        // watch the datum this long
-const LINE_MIN_M = 2.0;          // test line at least this long
-const EY_MIN_M = 0.10;           // the robot must stand clearly off the line for the sign test
-const SIM_OFFSET_M = 0.5;        // simulation helper: how far left/right to place the robot
+// Acceptance limits of the checks (limits.js; stored in each result's readings so a record is auditable).
+const { YAW_MIN_TURN_DEG, FORWARD_MIN_M, HEADING_TOL_DEG, DATUM_WATCH_S, LINE_MIN_M, EY_MIN_M,
+  SIM_OFFSET_M, SIM_FORWARD_M, SIM_TURN_DEG } = LIMITS;
 
 export const CHECKS = [
   { name: "yaw_left", title: "yaw sign" },
@@ -61,7 +57,7 @@ export function commissioningSummary(results) {
     const [first, last] = [fmtTime(times[0]), fmtTime(times[times.length - 1])];
     text += ` · ${first}${last !== first ? ` – ${last}` : ""}`;
   }
-  return { text, tone, allPassed: passed === CHECKS.length };
+  return { text, tone, allPassed: passed === CHECKS.length, passed, total: CHECKS.length };
 }
 
 export async function loadCommissioning(ctx) {
@@ -92,6 +88,11 @@ const source = (s) => (s && s.localization ? s.localization.source : null);
 const datumKey = (d) => (d == null ? null : JSON.stringify(d));
 
 export function initCommissioning(ctx) {
+  // the step texts quote the limits: fill them from the constants block
+  for (const el of $$("[data-limit]")) {
+    const v = LIMITS[el.dataset.limit];
+    if (Number.isFinite(v)) el.textContent = String(v);
+  }
   const on = (id, fn) => $(id).addEventListener("click", (ev) => busy(ev.currentTarget, () => fn(ctx)));
 
   on("#cm-yaw_left-begin", (c) => { st.yaw_left = { psi0: pose(c.status).psi }; });
@@ -155,10 +156,10 @@ export function initCommissioning(ctx) {
   }
 
   // simulation helpers: move the simulated robot as an operator would by hand
-  on("#cm-sim-turn-left", (c) => { const p = pose(c.status); return api.simPose(p.x, p.y, wrapRad(p.psi + Math.PI / 2)); });
+  on("#cm-sim-turn-left", (c) => { const p = pose(c.status); return api.simPose(p.x, p.y, wrapRad(p.psi + rad(SIM_TURN_DEG))); });
   on("#cm-sim-forward", (c) => {
     const p = pose(c.status);
-    return api.simPose(p.x + 3 * Math.cos(p.psi), p.y + 3 * Math.sin(p.psi), p.psi);
+    return api.simPose(p.x + SIM_FORWARD_M * Math.cos(p.psi), p.y + SIM_FORWARD_M * Math.sin(p.psi), p.psi);
   });
   on("#cm-sim-left", (c) => simBeside(c, +1));
   on("#cm-sim-right", (c) => simBeside(c, -1));

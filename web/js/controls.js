@@ -1,19 +1,24 @@
 // The run panel: choose a mission and a controller, start / pause / resume / abort, the live
 // map (mission over measured position), the commissioning summary and the 3-D view link.
 //
+// Two phases. No run to control: the set-up (mission, controller, Start, commissioning) is the
+// top card. A run active, paused or interrupted: the run controls (Pause or Resume as the big
+// primary button, Abort beside it) sit right under the status bar and the set-up collapses to one
+// line below them, so Pause is reachable on a phone without scrolling.
+//
 // Start versus resume stays unmistakable: while a run is paused or interrupted the primary
-// button reads "Resume segment k of n" and Start becomes a secondary action behind a
-// confirmation that says it abandons the paused run.
+// button reads "Resume segment k of n" and Start, inside the collapsed set-up, becomes a
+// secondary "Start over" behind a confirmation that says it abandons the paused run.
 
 import { api } from "./api.js";
 import { $, h, gate, toast, busy, confirmDialog } from "./ui.js";
 import { ACTIVE_STATES, RESUMABLE_STATES, moveBlocker, segmentText } from "./status.js";
 import { commissioningSummary } from "./commissioning.js";
-import { drawPlanar, missionLayers, classLegend, legend } from "./plot.js";
-
-const DEFAULT_VIEWER_PORT = 8080; // CONTRACT.md: --viewer-port default
+import { drawPlanar, missionLayers, classLegend, legend, ROBOT_COLOR } from "./plot.js";
+import { LIMITS } from "./limits.js";
 
 let selectedId = null;
+let lastPhase = null; // "run" | "setup": the set-up card is opened/closed only when this changes
 const detailCache = new Map(); // mission id -> mission with waypoints
 
 export function initControls(ctx) {
@@ -68,7 +73,7 @@ async function missionDetail(id) {
 let lastDraw = 0;
 function drawMapThrottled(ctx) {
   const now = performance.now();
-  if (now - lastDraw < 250) return; // 4 Hz is plenty for a map
+  if (now - lastDraw < LIMITS.MAP_REDRAW_MS) return; // 4 Hz is plenty for a map
   lastDraw = now;
   drawMap(ctx);
 }
@@ -88,8 +93,8 @@ async function drawMap(ctx) {
   const items = m ? classLegend(m.segments) : [];
   if (p && Number.isFinite(p.lat) && Number.isFinite(p.lon)) {
     const [x, y] = toLocal ? toLocal(p.lat, p.lon) : [0, 0];
-    markers.push({ x, y, psi: p.psi, shape: "robot", color: "#6a1b9a", label: "robot" });
-    items.push({ label: "robot (measured position, arrow = heading)", color: "#6a1b9a" });
+    markers.push({ x, y, psi: p.psi, shape: "robot", color: ROBOT_COLOR, label: "robot" });
+    items.push({ label: "robot (measured position, arrow = heading)", color: ROBOT_COLOR });
   }
   drawPlanar(canvas, layers, markers, { emptyText: "no mission selected" });
   legend($("#run-map-legend"), items);
@@ -103,13 +108,18 @@ function update(ctx) {
   const hasRun = s.run_id != null;
   const startBtn = $("#btn-start");
   const resumeBtn = $("#btn-resume");
+  setPhase(ctx, active || resumable ? "run" : "setup");
 
-  // primary / secondary roles
+  // primary / secondary roles: Pause while moving, Resume while paused; Start is secondary then
+  $("#pause-block").hidden = resumable;
   resumeBtn.hidden = !resumable;
   $("#resume-block").hidden = !resumable;
+  $("#resume-note").hidden = !resumable;
   startBtn.classList.toggle("primary", !resumable);
   startBtn.classList.toggle("secondary", resumable);
   startBtn.textContent = resumable ? "Start over from the beginning…" : "Start mission";
+  $("#run-setup-title").textContent = resumable ? "Start over, or change mission / controller"
+    : active ? "Mission, controller, start (a run is active)" : "Mission, controller, start";
   if (resumable) {
     const n = s.segment_count;
     const k = (s.segments_done ?? 0) + 1;
@@ -133,14 +143,17 @@ function update(ctx) {
     ? `Run #${s.run_id} · mission ${missionName(ctx, s.mission_id)} · segment ${segmentText(s)} · ${s.segments_done ?? 0} done`
     : "No run active.";
 
-  // commissioning next to the start button
+  // commissioning next to the start button, and as a short mark on the collapsed set-up line
   const sum = commissioningSummary(ctx.commissioning || {});
   const cs = $("#commissioning-summary");
   cs.textContent = sum.text;
   cs.dataset.tone = sum.tone;
+  const chip = $("#run-setup-checks");
+  chip.textContent = `checks ${sum.passed}/${sum.total}`;
+  chip.dataset.tone = sum.tone;
 
   // Viser 3-D view on the same host
-  const port = s.viewer_port ?? (s.viewer && s.viewer.port) ?? DEFAULT_VIEWER_PORT;
+  const port = s.viewer_port ?? (s.viewer && s.viewer.port) ?? LIMITS.VIEWER_PORT_DEFAULT;
   const link = $("#viser-link");
   if (port) {
     link.href = `${location.protocol}//${location.hostname}:${port}/`;
@@ -150,6 +163,20 @@ function update(ctx) {
     link.hidden = true;
     $("#viser-off").hidden = false;
   }
+}
+
+/** Open the set-up when a run ends, collapse it when one begins (not on every status push, so an
+ *  operator who opens it during a run keeps it open). Entering a run scrolls the Run tab to the
+ *  top: the Start button the operator just tapped is gone and Pause must be in view. */
+function setPhase(ctx, phase) {
+  if (phase === lastPhase) return;
+  const first = lastPhase === null;
+  lastPhase = phase;
+  const setup = $("#run-setup");
+  setup.dataset.phase = phase;
+  setup.open = phase === "setup";
+  $("#run-controls").hidden = phase !== "run";
+  if (!first && phase === "run" && !$("#panel-run").hidden) window.scrollTo(0, 0);
 }
 
 function missionName(ctx, id) {

@@ -6,13 +6,22 @@
 
 import { localEN } from "./geom.js";
 
-/** Segment classes of eq. (hybrid), each with a colour *and* a dash pattern. */
+/** Segment classes of eq. (hybrid), each with a colour *and* a line pattern (solid / dashed /
+ *  dotted), so colour is never the only cue. The colours are the 3-D view's, so the two views
+ *  agree: app/viewer_scene.py CLASS_COLORS pid (47, 158, 68) green, pp (28, 126, 214) blue,
+ *  nmpc (232, 89, 12) orange, UNKNOWN_COLOR (134, 142, 150) grey. `cap` "round" with a near-zero
+ *  dash draws dots; "butt" keeps a dash's gaps as wide as asked. */
 export const CLASS_STYLE = {
-  pid: { color: "#1f5fbf", width: 4, dash: [], label: "PID segment (long row)" },
-  pp: { color: "#1b7f3a", width: 4, dash: [10, 6], label: "PP segment (medium)" },
-  nmpc: { color: "#b34700", width: 4, dash: [2, 5], label: "NMPC segment (short / turn)" },
-  other: { color: "#555555", width: 3, dash: [6, 3], label: "segment" },
+  pid: { color: "#2f9e44", width: 4, dash: [], cap: "round", label: "PID segment (long row)", short: "PID" },
+  pp: { color: "#1c7ed6", width: 4, dash: [12, 7], cap: "butt", label: "PP segment (medium)", short: "PP" },
+  nmpc: { color: "#e8590c", width: 4, dash: [0.5, 8], cap: "round", label: "NMPC segment (short / turn)", short: "NMPC" },
+  other: { color: "#868e96", width: 3, dash: [6, 4], cap: "butt", label: "segment", short: "—" },
 };
+/** The 3-D view's trail colour (app/viewer_scene.py TRAIL_COLOR (174, 62, 201)): a driven path. */
+export const TRAIL_COLOR = "#ae3ec9";
+export const ROBOT_COLOR = "#6a1b9a";   // the robot marker (arrow), darker than the trail
+export const START_COLOR = "#15202b";   // start / end markers carry no class colour
+export const END_COLOR = "#b00020";
 
 function fitCanvas(canvas, heightPx) {
   const dpr = window.devicePixelRatio || 1;
@@ -90,7 +99,7 @@ export function drawPlanar(canvas, layers, markers = [], { emptyText = "nothing 
     ctx.lineWidth = l.width || 2;
     ctx.setLineDash(l.dash || []);
     ctx.lineJoin = "round";
-    ctx.lineCap = "round";
+    ctx.lineCap = l.cap || "round";
     ctx.beginPath();
     l.points.forEach(([x, y], i) => (i ? ctx.lineTo(X(x), Y(y)) : ctx.moveTo(X(x), Y(y))));
     ctx.stroke();
@@ -129,16 +138,27 @@ function drawMarker(ctx, px, py, m) {
   }
 }
 
-/** Legend as real text next to a plot: [{label, color, dash}] -> <ul> with drawn swatches. */
+/** A line sample drawn exactly as the plots draw it ({color, dash, cap}): for legends and tables. */
+export function swatch(style, widthPx = 36) {
+  const dpr = window.devicePixelRatio || 1;
+  const sw = document.createElement("canvas");
+  sw.width = Math.round(widthPx * dpr); sw.height = Math.round(12 * dpr);
+  sw.style.width = `${widthPx}px`;
+  sw.className = "swatch"; sw.setAttribute("aria-hidden", "true");
+  sw.dataset.color = style.color;
+  const c = sw.getContext("2d");
+  c.setTransform(dpr, 0, 0, dpr, 0, 0);
+  c.strokeStyle = style.color; c.lineWidth = 3.5; c.setLineDash(style.dash || []);
+  c.lineCap = style.cap || "butt";
+  c.beginPath(); c.moveTo(3, 6); c.lineTo(widthPx - 3, 6); c.stroke();
+  return sw;
+}
+
+/** Legend as real text next to a plot: [{label, color, dash, cap}] -> <ul> with drawn swatches. */
 export function legend(listEl, items) {
   listEl.replaceChildren(...items.map((it) => {
     const li = document.createElement("li");
-    const sw = document.createElement("canvas");
-    sw.width = 36; sw.height = 12; sw.className = "swatch"; sw.setAttribute("aria-hidden", "true");
-    const c = sw.getContext("2d");
-    c.strokeStyle = it.color; c.lineWidth = 3; c.setLineDash(it.dash || []);
-    c.beginPath(); c.moveTo(2, 6); c.lineTo(34, 6); c.stroke();
-    li.append(sw, document.createTextNode(" " + it.label));
+    li.append(swatch(it), document.createTextNode(" " + it.label));
     return li;
   }));
 }
@@ -157,10 +177,10 @@ export function missionLayers(waypoints, segments = []) {
     const cls = segments[i] && CLASS_STYLE[segments[i].class] ? segments[i].class : "other";
     layers.push({ ...CLASS_STYLE[cls], points: [pts[i], pts[i + 1]], cls });
   }
-  const markers = [{ x: pts[0][0], y: pts[0][1], shape: "start", color: "#1b7f3a", label: "start" }];
+  const markers = [{ x: pts[0][0], y: pts[0][1], shape: "start", color: START_COLOR, label: "start" }];
   if (pts.length > 1) {
     const e = pts[pts.length - 1];
-    markers.push({ x: e[0], y: e[1], shape: "end", color: "#b00020", label: "end" });
+    markers.push({ x: e[0], y: e[1], shape: "end", color: END_COLOR, label: "end" });
   }
   if (pts.length === 1) layers.push({ ...CLASS_STYLE.other, points: [pts[0]] });
   return { layers, markers, toLocal };

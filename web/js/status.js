@@ -7,10 +7,10 @@
 import { api, wsUrl } from "./api.js";
 import { $, gate } from "./ui.js";
 import { fixQualityName, RTK_FIXED } from "./geom.js";
+import { LIMITS } from "./limits.js";
 
-const BACKOFF_MIN_MS = 500;
-const BACKOFF_MAX_MS = 10000;
-const STALE_MS = 2000;       // 20 missed pushes at 10 Hz: treat the link as lost
+const { BACKOFF_MIN_MS, BACKOFF_MAX_MS } = LIMITS;
+const STALE_MS = LIMITS.STALE_MS;  // 20 missed pushes at 10 Hz: treat the link as lost
 const WS_UNAUTHORIZED = new Set([1008, 4401, 4403]);
 
 export const ACTIVE_STATES = new Set(["waiting", "aligning", "tracking", "holding"]);
@@ -162,13 +162,15 @@ export function render(ctx) {
   const cmd = s.command || {};
   setCell("#status-source", cmd.source || "—", cmd.source === "safety" ? "warn" : cmd.source === "keyboard" ? "info" : null);
   const eY = s.errors ? s.errors.e_y : null;
-  setCell("#status-ey", eyText(eY), eY == null ? null : Math.abs(eY) > 0.2 ? "warn" : null);
+  setCell("#status-ey", eyText(eY), eY == null ? null : Math.abs(eY) > LIMITS.EY_WARN_M ? "warn" : null);
   const reasons = $("#status-reasons");
   const why = !loc.valid && Array.isArray(loc.reasons) && loc.reasons.length ? loc.reasons.join(", ") : "";
   reasons.textContent = why ? `Localization invalid: ${why}` : "";
   reasons.hidden = !why;
-  $("#mode-badge").textContent = s.mode === "sim" ? "SIMULATION" : s.mode === "hardware" ? "HARDWARE" : "";
-  $("#mode-badge").hidden = !s.mode;
+  const badge = $("#mode-badge");
+  badge.textContent = s.mode === "sim" ? "SIMULATION" : s.mode === "hardware" ? "HARDWARE" : "";
+  badge.dataset.mode = s.mode || "";
+  badge.hidden = !s.mode;
 }
 
 /** Why an action that moves the robot is not allowed right now ("" when it is). */

@@ -1,21 +1,20 @@
 // Teleoperation with a dead-man: an on-screen hold-to-drive pad and WASD / arrow keys.
 //
-// While something is held the page sends {"v","w"} on WS /api/ws/teleop every 100 ms (the
-// contract asks >= 5 Hz; the keyboard source times out after 0.5 s). On release, blur, a hidden
-// page, pointercancel, leaving the tab or a dropped link it sends one zero and stops sending, so
-// the mux's timeout is a second line of defence, not the first. A link that drops mid-drive is
+// While something is held the page sends {"v","w"} on WS /api/ws/teleop several times per
+// keyboard timeout (10 Hz at the default 0.5 s; the contract asks >= 5 Hz; see limits.js). On
+// release, blur, a hidden page, pointercancel, leaving the tab or a dropped link it sends one zero
+// and stops sending, so the mux's timeout is a second line of defence, not the first. A link that drops mid-drive is
 // not silently re-used: the operator must release and press again.
 
 import { wsUrl } from "./api.js";
 import { $ } from "./ui.js";
 import { moveBlocker } from "./status.js";
+import { LIMITS, teleopPeriodMs } from "./limits.js";
 
-const SEND_PERIOD_MS = 100;      // 10 Hz while held
-const SEND_PERIOD_MIN_MS = 10;   // floor when the simulation runs faster than real time
-const IDLE_CLOSE_MS = 5000;      // give the lease back this long after the last release
-const DEADZONE = 0.12;           // fraction of the pad radius that means "nothing"
-const W_PER_V = 1.0;             // turn-rate scale: omega_max = this * speed setting (rad/s per m/s)
-const W_MIN_RADPS = 0.3;         // ... but at least this, so slow driving can still turn
+const IDLE_CLOSE_MS = LIMITS.TELEOP_IDLE_CLOSE_MS;
+const DEADZONE = LIMITS.TELEOP_DEADZONE;
+const W_PER_V = LIMITS.TELEOP_W_PER_V;
+const W_MIN_RADPS = LIMITS.TELEOP_W_MIN_RADPS;
 const LEASE_CLOSE_CODE = 4409;
 const KEYS = {
   w: "fwd", arrowup: "fwd", s: "back", arrowdown: "back",
@@ -33,6 +32,13 @@ export function initTeleop(ctx) {
   const keys = new Set();
   let cmd = { v: 0, w: 0 };
   let link = "closed";
+  let leaseTimeoutS = null;      // safety.mux.keyboard_timeout_s as the lease message says
+
+  // the slider's range comes from the constants block, not from the markup
+  speed.min = String(LIMITS.TELEOP_SPEED_MIN_MPS);
+  speed.max = String(LIMITS.TELEOP_SPEED_MAX_MPS);
+  speed.step = String(LIMITS.TELEOP_SPEED_STEP_MPS);
+  speed.value = String(LIMITS.TELEOP_SPEED_DEFAULT_MPS);
 
   const vMax = () => Number(speed.value);
   const wMax = () => Math.max(W_MIN_RADPS, W_PER_V * vMax());
@@ -64,7 +70,11 @@ export function initTeleop(ctx) {
     sock.onmessage = (ev) => {
       let msg;
       try { msg = JSON.parse(ev.data); } catch { return; }
-      if (msg && msg.error) refuse(String(msg.error));
+      if (msg && msg.error) { refuse(String(msg.error)); return; }
+      if (msg && msg.lease === "granted" && Number.isFinite(msg.timeout_s)) {
+        leaseTimeoutS = msg.timeout_s;
+        if (sendTimer) restartSending();
+      }
     };
     sock.onclose = (ev) => {
       if (ws !== sock) return;
@@ -97,10 +107,16 @@ export function initTeleop(ctx) {
     ensureSocket();
     cmd = compute();
     send(cmd);
-    // the keyboard timeout runs on the robot's clock: at --sim-rate K it is K times shorter in wall time
-    const rate = Math.max(1, Number(ctx.status && ctx.status.sim_rate) || 1);
-    if (!sendTimer) sendTimer = setInterval(() => { cmd = compute(); send(cmd); render(); }, Math.max(SEND_PERIOD_MIN_MS, SEND_PERIOD_MS / rate));
+    if (!sendTimer) restartSending();
     render();
+  }
+
+  /** (Re)arm the periodic send: several commands per keyboard timeout, which runs on the robot's
+   *  clock (at --sim-rate K it is K times shorter in wall time). */
+  function restartSending() {
+    if (sendTimer) clearInterval(sendTimer);
+    const period = teleopPeriodMs(leaseTimeoutS, ctx.status && ctx.status.sim_rate);
+    sendTimer = setInterval(() => { cmd = compute(); send(cmd); render(); }, period);
   }
 
   /** Dead-man release: one zero, stop sending, give the lease back later. */
