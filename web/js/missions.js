@@ -3,7 +3,7 @@
 
 import { api, describeDetail } from "./api.js";
 import { $, h, gate, toast, busy, confirmDialog } from "./ui.js";
-import { drawPlanar, missionLayers, classLegend, legend } from "./plot.js";
+import { drawPlanar, missionLayers, classLegend, legend, swatch, CLASS_STYLE } from "./plot.js";
 
 let preview = null; // last validation answer for the chosen file, or null
 
@@ -98,9 +98,16 @@ function renderPreview(p) {
   $("#preview-notes").replaceChildren(...(p.notes || []).map((n) => h("li", {}, n)));
   $("#preview-segments").replaceChildren(...p.segments.map((s, i) => h("tr", {},
     h("td", {}, String(i + 1)), h("td", {}, Number.isFinite(s.length_m) ? s.length_m.toFixed(2) : "—"),
-    h("td", { "data-class": s.class }, String(s.class || "—").toUpperCase()))));
+    classCell(s.class))));
   $("#preview-table").hidden = !p.segments.length;
   drawPreview(p);
+}
+
+/** The class cell: the same line sample as the map and the legend, then the class name in ink
+ *  (the class colours are too light for small text on white). */
+function classCell(cls) {
+  const style = CLASS_STYLE[cls] || CLASS_STYLE.other;
+  return h("td", { "data-class": cls || "other" }, swatch(style, 28), " ", String(cls || "—").toUpperCase());
 }
 
 function drawPreview(p) {

@@ -9,7 +9,7 @@ import { api } from "./api.js";
 import { $, h, gate, toast, busy, confirmDialog } from "./ui.js";
 import { localEN, RTK_FIXED } from "./geom.js";
 import { loadMissions } from "./missions.js";
-import { drawPlanar, legend } from "./plot.js";
+import { drawPlanar, legend, ROBOT_COLOR, START_COLOR } from "./plot.js";
 
 const STORE_KEY = "rownav.recorded-route";
 const MAX_FIX_AGE_S = 1.0;        // a position older than this is not "current"
@@ -113,14 +113,15 @@ function render(ctx) {
   if (!ref) { drawPlanar(canvas, [], [], { emptyText: "no position yet", height: 200 }); return; }
   const loc = (p) => localEN(ref.lat, ref.lon, p.lat, p.lon);
   const pts = points.map(loc);
-  const markers = pts.map(([x, y], i) => ({ x, y, shape: "dot", color: "#1f5fbf", label: String(i + 1) }));
+  // no class colours here: a recorded route has no segment classes until it is saved
+  const markers = pts.map(([x, y], i) => ({ x, y, shape: "dot", color: START_COLOR, label: String(i + 1) }));
   if (s && s.pose && Number.isFinite(s.pose.lat)) {
     const [x, y] = loc(s.pose);
-    markers.push({ x, y, psi: s.pose.psi, shape: "robot", color: "#6a1b9a", label: "robot" });
+    markers.push({ x, y, psi: s.pose.psi, shape: "robot", color: ROBOT_COLOR, label: "robot" });
   }
-  drawPlanar(canvas, [{ points: pts, color: "#1f5fbf", width: 3, dash: [] }], markers, { height: 200 });
+  drawPlanar(canvas, [{ points: pts, color: START_COLOR, width: 3, dash: [] }], markers, { height: 200 });
   legend($("#record-legend"), [
-    { label: "recorded route", color: "#1f5fbf" },
-    { label: "robot (arrow = heading)", color: "#6a1b9a" },
+    { label: "recorded route", color: START_COLOR },
+    { label: "robot (arrow = heading)", color: ROBOT_COLOR },
   ]);
 }

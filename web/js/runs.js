@@ -4,7 +4,7 @@
 
 import { api } from "./api.js";
 import { $, h, busy, fmtTime, toast } from "./ui.js";
-import { drawPlanar, eyChart, legend } from "./plot.js";
+import { drawPlanar, eyChart, legend, CLASS_STYLE, TRAIL_COLOR, START_COLOR } from "./plot.js";
 
 let current = null; // {run, trace}
 
@@ -86,13 +86,14 @@ function drawPlots({ trace }) {
   eyChart($("#plot-ey"), t.along || [], t.e_y || []);
   const path = (t.path || []).filter((p) => Array.isArray(p) && p.length >= 2);
   const traj = (t.x || []).map((x, i) => [x, (t.y || [])[i]]);
-  drawPlanar($("#plot-traj"), [
-    { points: path, color: "#888888", width: 6, dash: [8, 5] },
-    { points: traj, color: "#1f5fbf", width: 2, dash: [] },
-  ], path.length ? [{ x: path[0][0], y: path[0][1], shape: "start", color: "#1b7f3a", label: "start" }] : [],
-  { emptyText: "no trajectory recorded", height: 300 });
+  // the path as the 3-D view draws an unknown class (grey, dashed); the trajectory in its trail colour
+  const pathStyle = { color: CLASS_STYLE.other.color, width: 6, dash: [8, 5], cap: "butt" };
+  const trajStyle = { color: TRAIL_COLOR, width: 2, dash: [], cap: "round" };
+  drawPlanar($("#plot-traj"), [{ ...pathStyle, points: path }, { ...trajStyle, points: traj }],
+    path.length ? [{ x: path[0][0], y: path[0][1], shape: "start", color: START_COLOR, label: "start" }] : [],
+    { emptyText: "no trajectory recorded", height: 300 });
   legend($("#plot-traj-legend"), [
-    { label: "path (waypoint segments)", color: "#888888", dash: [8, 5] },
-    { label: "recorded trajectory", color: "#1f5fbf" },
+    { ...pathStyle, label: "path (waypoint segments)" },
+    { ...trajStyle, label: "recorded trajectory" },
   ]);
 }
