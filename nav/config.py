@@ -72,9 +72,11 @@ class PID(_Section):
     k_psi: float = 1.35
     # Anti-windup (documented in nav.controllers.pid): the integral only accumulates while
     # |e_y| is inside this band (conditional integration), and K_i*I is clamped to +-v_perp_max.
-    # 0.02 m ~ 3 sigma of RTK-fixed noise: the integral charges only once on the line (a 0.10 m
-    # band still winds up in the final approach; see the nav.controllers.pid docstring).
-    integral_band_m: float = Field(0.02, gt=0, description="integrate only while |e_y| <= band")
+    # 0.25 m: the integral stays off through the approach and the corners (offsets of 0.3 m), but
+    # is free to remove the steady offset an IMU yaw bias gives the virtual-point law (~2.6 cm per
+    # degree). sim-eval, 6 runs, PID rows MAE single/dual: band 0.02 m 18.2/12.0 mm, 0.25 m
+    # 12.1/10.0 mm, 1.0 m 12.1/10.0 mm (see the nav.controllers.pid docstring).
+    integral_band_m: float = Field(0.25, gt=0, description="integrate only while |e_y| <= band")
 
 
 class NMPC(_Section):

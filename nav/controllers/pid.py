@@ -27,11 +27,12 @@ up during the approach to the line). Policy, with the paper's K_i = 0.05 kept:
 2. Clamp: |K_i I_k| <= v_perp_max, so the integral alone can at most use the full lateral
    authority and unwinds within bounded time.
 3. Reset to zero at every segment start (``reset``, called by the follower).
-With the band and no saturation this is eq. (pid) exactly. The default band, 0.02 m (about 3
-sigma of RTK-fixed noise), was chosen with a quick closed-loop check (unicycle with the SIM.md
-lags, slip, latency and noise, 40 m line, 0.3-0.9 m initial offset, 16 seeds): post-acquisition
-MAE about 6 mm, the same as K_i = 0, against about 10 mm with a 0.10 m band and 27-80 mm with a
-plain running integral.
+With the band and no saturation this is eq. (pid) exactly. A plain running integral gave 27-80 mm
+post-acquisition MAE on a 40 m line with the SIM.md lags, slip, latency and noise (0.3-0.9 m
+initial offset, 16 seeds). The default band, 0.25 m, keeps the approach and the 0.3 m corner
+offsets out of the integral while letting it remove the steady offset that an IMU yaw bias gives
+the virtual-point law (about 2.6 cm per degree): ``rownav sim-eval`` on the vineyard route, 6 runs,
+PID-class rows MAE single/dual 18.2/12.0 mm with a 0.02 m band, 12.1/10.0 mm with 0.25 m.
 
 Other choices:
 * v_par = v_d, the shared schedule (not the reference code's regulated sqrt(v_ref^2 - v_perp^2)

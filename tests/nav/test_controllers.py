@@ -3,7 +3,7 @@ eq. (hybrid), the registry, and a property test that every output is finite and 
 
 Unless a test says otherwise: Table 2 defaults (omega_max 0.65, L_min 1.5, L_max 6.0, k_L 2.5,
 K_p 0.45, K_i 0.05, K_d 0.20, v_perp_max 0.4, eps 0.5, K_psi 1.35), alignment gain 1.0, floor
-0.3 rad/s, cap 0.5 rad/s, PID integral band 0.10 m.
+0.3 rad/s, cap 0.5 rad/s, PID integral band 0.25 m.
 """
 
 from __future__ import annotations
@@ -195,7 +195,7 @@ def pid(**cfg):
 
 
 def test_pid_hand_value_first_call():
-    # (5, 0.3, 0.05) on (0,0)->(10,0), v_d 1.0. e_y 0.3 > band 0.10 -> I stays 0; de = 0 (first).
+    # (5, 0.3, 0.05) on (0,0)->(10,0), v_d 1.0. e_y 0.3 > band 0.25 -> I stays 0; de = 0 (first).
     # v_perp = -0.45 * 0.3 = -0.135; psi_i = 0 -> (v_x, v_y) = (1.0, -0.135)
     # v = 1.0 cos 0.05 - 0.135 sin 0.05 = 0.998750 - 0.006747 = 0.992003
     # w = (-1.0 sin 0.05 - 0.135 cos 0.05) / 0.5 + 1.35 (-0.05) = -0.369621 - 0.0675 = -0.437121
@@ -228,13 +228,13 @@ def test_pid_integral_and_derivative_inside_band():
 
 def test_pid_north_segment_with_heading_error():
     # (0,0)->(0,20) heading north (psi_i = pi/2); robot (0.2, 5) is right of travel: e_y = -0.2.
-    # psi = pi/2 + 0.1 -> e_psi = -0.1. v_perp = 0.45 * 0.2 = 0.09 (I = 0: outside the band).
+    # psi = pi/2 + 0.1 -> e_psi = -0.1. v_perp = 0.45 * 0.2 = 0.09 (I = 0: outside a 0.1 m band).
     # (v_x, v_y) = (cos psi_i * 1 - sin psi_i * 0.09, sin psi_i * 1 + cos psi_i * 0.09) = (-0.09, 1.0)
     # cos psi = -sin 0.1 = -0.099833, sin psi = cos 0.1 = 0.995004
     # v = 0.008985 + 0.995004 = 1.003989
     # w = (0.09 * 0.995004 - 0.099833) / 0.5 - 1.35 * 0.1 = -0.020566 - 0.135 = -0.155566
     seg = Segment(0.0, 0.0, 0.0, 20.0)
-    out = pid().compute(inp(seg, 0.2, 5.0, PI / 2 + 0.1, v_d=1.0))
+    out = pid(integral_band_m=0.1).compute(inp(seg, 0.2, 5.0, PI / 2 + 0.1, v_d=1.0))
     assert out.diagnostics["v_perp"] == pytest.approx(0.09)
     assert out.v_mps == pytest.approx(1.003989, abs=TOL)
     assert out.w_radps == pytest.approx(-0.155566, abs=TOL)
