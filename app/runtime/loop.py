@@ -132,11 +132,12 @@ class ControlLoop:
                 break
             self.runs.confirmed(run_id, done, token)
         self._actions(t)
-        cyc = self.pipeline.step(t, self.teleop, self.default)
+        teleop, default = self.teleop, self.default  # one read: the status shows what was arbitrated
+        cyc = self.pipeline.step(t, teleop, default)
         cmd = cyc.command
         self.bridge.send(cmd.v_mps, cmd.w_radps, t)
         self.runs.after_step(cyc, t)
-        self._publish(cyc, t)
+        self._publish(cyc, t, teleop, default)
 
     def _drain_inbox(self) -> None:
         feed = self.front_end.feed
@@ -176,7 +177,7 @@ class ControlLoop:
 
     # ------------------------------------------------------------------ status
 
-    def _publish(self, cyc, t: float) -> None:
+    def _publish(self, cyc, t: float, teleop: Command | None, default: Command | None) -> None:
         fe = self.front_end
         state = cyc.state
         problems = self.pipeline.monitor.reasons(state, t)
@@ -205,10 +206,9 @@ class ControlLoop:
                      "clock_skips": getattr(self.clock, "skips", 0)},
             "bridge": bridge,
             "feather": feedback,
-            "teleop": {"held": self.teleop_holder is not None,
-                       "stamp_s": None if self.teleop is None else self.teleop.stamp_s},
-            "default_command": None if self.default is None else {
-                "v": self.default.v_mps, "w": self.default.w_radps, "stamp_s": self.default.stamp_s},
+            "teleop": {"held": self.teleop_holder is not None, "stamp_s": None if teleop is None else teleop.stamp_s},
+            "default_command": None if default is None else {
+                "v": default.v_mps, "w": default.w_radps, "stamp_s": default.stamp_s},
             "t_s": t,
             **self.static_status,
             **self._slow,

@@ -118,18 +118,19 @@ def test_vineyard_hybrid_run_with_dropout_pause_and_teleop(server):
         for _ in range(40):  # every 10 ms wall = 0.1 s simulated at rate 10, i.e. 10 Hz simulated
             ws.send(json.dumps({"v": 0.0, "w": 0.0}))
             time.sleep(0.01)
-        stamp = srv.status()["teleop"]["stamp_s"]
-        srv.wait_sim_s(1.5)
-        pushes = [p for p in rec.since(t_teleop) if p["state"] == "tracking"]
+        srv.wait(lambda s: s["command"]["source"] == "navigation", "navigation to drive again")
+        srv.wait_sim_s(0.5)
+        pushes = [p for p in rec.since(t_teleop) if p["state"] == "tracking" and p["teleop"]["stamp_s"] is not None]
         kb = [p for p in pushes if p["command"]["source"] == "keyboard"]
         assert kb, "keyboard never won the mux"
         assert any(p["navigation"]["v"] > 0.05 for p in kb), "navigation was not asking to move"
         assert all(p["command"]["v"] == 0.0 for p in kb)
-        after = [p for p in pushes if p["t_s"] > stamp]
-        for p in after:  # fresh while |t - stamp| <= 0.5 s, then navigation again
-            expected = "keyboard" if p["t_s"] - stamp <= KEYBOARD_TIMEOUT_S else "navigation"
-            assert p["command"]["source"] == expected, (p["t_s"] - stamp, p["command"])
-        handback = min(p["t_s"] for p in after if p["command"]["source"] == "navigation") - stamp
+        for p in pushes:  # each cycle: the keyboard wins while |t - stamp| <= 0.5 s, then navigation
+            age = p["t_s"] - p["teleop"]["stamp_s"]
+            assert p["command"]["source"] == ("keyboard" if age <= KEYBOARD_TIMEOUT_S else "navigation"), (age, p["command"])
+        stamp = max(p["teleop"]["stamp_s"] for p in pushes)  # the last message
+        handback = min(p["t_s"] for p in pushes if p["t_s"] > stamp and p["command"]["source"] == "navigation") - stamp
+        assert handback > KEYBOARD_TIMEOUT_S
         print(f"teleop hand-back {handback:.3f} s after the last message (sim time)")
 
     # ---- to the end

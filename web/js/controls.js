@@ -112,14 +112,15 @@ function update(ctx) {
 
   // primary / secondary roles: Pause while moving, Resume while paused; Start is secondary then
   $("#pause-block").hidden = resumable;
+  $("#run-buttons").dataset.primary = resumable ? "resume" : "pause";
+  $("#run-controls").dataset.state = state || "";
   resumeBtn.hidden = !resumable;
   $("#resume-block").hidden = !resumable;
   $("#resume-note").hidden = !resumable;
   startBtn.classList.toggle("primary", !resumable);
   startBtn.classList.toggle("secondary", resumable);
   startBtn.textContent = resumable ? "Start over from the beginning…" : "Start mission";
-  $("#run-setup-title").textContent = resumable ? "Start over, or change mission / controller"
-    : active ? "Mission, controller, start (a run is active)" : "Mission, controller, start";
+  $("#run-setup-title").textContent = resumable ? "Start over / change mission" : "Mission & controller";
   if (resumable) {
     const n = s.segment_count;
     const k = (s.segments_done ?? 0) + 1;
