@@ -31,6 +31,7 @@ from app.runtime.devices import build_devices
 from app.runtime.loop import ActionError, ControlLoop
 from app.runtime.recorder import Recorder, build_provenance
 from app.runtime.simstate import PoseStore, pose_path
+from app.runtime.snapshot import empty_snapshot
 from app.wiring import build_core
 from nav.config import Config
 from nav.geo import WGS84, GeoPoint, Projection
@@ -149,10 +150,10 @@ class Runtime:
     # ------------------------------------------------------------------ status
 
     def status(self) -> dict:
-        return self.loop.snapshot.data
+        return self.loop.snapshot.data if self.loop is not None else empty_snapshot(self.mode).data
 
     def status_json(self) -> str:
-        return self.loop.snapshot.json
+        return self.loop.snapshot.json if self.loop is not None else empty_snapshot(self.mode).json
 
     @property
     def status_seq(self) -> int:
