@@ -283,6 +283,8 @@ def summarize(cfg: Any, seconds: float, clients: int, before: dict, after: dict,
         "status": {"requests": lat["n"], "rate_per_s": lat["n"] / load["wall_s"] if load["wall_s"] > 0 else None,
                    "latency_ms": {k: lat[k] for k in ("p50", "p99", "max")}, "errors": load["errors"]},
         "uploads": load["uploads"],
+        "phases_ms": debug.get("phases_ms") if isinstance(debug, dict) else None,
+        "switch_interval_s": debug.get("switch_interval_s") if isinstance(debug, dict) else None,
         "goal": {"p99_within_ms": GOAL_MS, "met": met},
     }
 
@@ -311,6 +313,12 @@ def print_report(r: dict) -> None:
     if w:
         print(f"  server window       period p50 {_f(w.get('period_ms_p50'))}  p99 {_f(w.get('period_ms_p99'))}  "
               f"work p50 {_f(w.get('work_ms_p50'))}  p99 {_f(w.get('work_ms_p99'))}  overruns {_f(w.get('overruns'), 'd')}")
+    ph = r.get("phases_ms") or {}
+    if ph:
+        parts = "  ".join(f"{k} {_f(v.get('p50'))}/{_f(v.get('p99'))}" for k, v in ph.items() if isinstance(v, dict))
+        sw = r.get("switch_interval_s")
+        print(f"  cycle phases ms     p50/p99: {parts}"
+              + (f"  (GIL switch interval {sw * 1000:g} ms)" if isinstance(sw, (int, float)) else ""))
     lat = st["latency_ms"]
     err = ", ".join(f"{k} {v}" for k, v in st["errors"].items()) or "none"
     print(f"  GET /api/status     {st['requests']} requests, {_f(st['rate_per_s'], '.1f')} req/s, latency ms "

@@ -43,7 +43,7 @@ def build_runtime(cfg: Config, args: Any) -> Any:
     if not (rate > 0 and rate <= 1000):
         raise ConfigError(f"--sim-rate must be a number in (0, 1000], got {rate}")
     return Runtime(cfg, cfg.server.db_path, sim=bool(getattr(args, "sim", False)), sim_rate=rate,
-                   viewer_port=cfg.server.viewer_port)
+                   viewer_port=cfg.server.viewer_port, freeze_gc=not os.environ.get("H15_NOFREEZE"))
 
 
 def run(args: Any) -> int:
@@ -77,6 +77,8 @@ def run(args: Any) -> int:
     except ConfigError as exc:
         print(f"rownav serve: {exc}", file=sys.stderr)
         return 2
+    if os.environ.get("H15_SWITCH"):
+        sys.setswitchinterval(float(os.environ["H15_SWITCH"]))
     app = create_app(cfg, db_path, runtime=runtime)
     app.state.sim = bool(getattr(args, "sim", False))
     app.state.sim_rate = float(getattr(args, "sim_rate", 1.0) or 1.0)

@@ -65,8 +65,9 @@ class SimEvalError(ValueError):
 # ---------------------------------------------------------------- inputs
 
 
-def load_route(path: str, cfg: Config) -> list[tuple[float, float]]:
-    """Waypoints (lat, lon) of a route file through the mission importer's CSV rules."""
+def load_route(path: str, cfg: Config) -> list[tuple]:
+    """Waypoints (lat, lon, speed_mps, controller) of a route file through the mission importer's
+    CSV rules (speed / controller None where the optional columns are absent or empty)."""
     p = Path(path)
     try:
         data = p.read_bytes()
@@ -78,7 +79,7 @@ def load_route(path: str, cfg: Config) -> list[tuple[float, float]]:
         raise SimEvalError(f"route {p}: {exc}") from None
     if len(mission.waypoints) < 2:
         raise SimEvalError(f"route {p}: needs at least two waypoints (one target segment), got {len(mission.waypoints)}")
-    return [(w.lat_deg, w.lon_deg) for w in mission.waypoints]
+    return [(w.lat_deg, w.lon_deg, w.speed_mps, w.controller) for w in mission.waypoints]
 
 
 def parse_names(text: str, known: tuple[str, ...], what: str) -> list[str]:

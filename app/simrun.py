@@ -20,7 +20,13 @@ target segment's direction, 0.3-0.5 m to one side, heading off the segment direc
 at rest, so each run starts with the paper's acquisition manoeuvre. ``start_pose`` overrides it
 (ENU of the sim world, whose origin is the route's first waypoint). The run ends when the
 follower has finished, aborted or paused (a pause needs an operator), or at the time limit
-route length / (min_speed_ratio v_ref) + ``sim.run.time_limit_margin_s``.
+route length / (min_speed_ratio v_ref) + ``sim.run.time_limit_margin_s`` (v_ref: the slowest of
+the configured one and the route's per-waypoint speeds).
+
+Per-waypoint values: a route entry is ``(lat, lon)`` or ``(lat, lon, speed_mps, controller)``,
+the mission file's optional ``speed`` / ``controller`` columns (None for an empty cell, as
+``rownav sim-eval`` reads them); they go to the follower as on the appliance (``nav.follower``:
+each governs the segment that ends at its waypoint).
 
 NMPC deadline: on the robot a solve that overruns ``control.nmpc.deadline_ms`` (50 ms, wall
 clock) is cut short and a fallback applies. On the virtual clock nothing waits for a solve, and
@@ -145,12 +151,14 @@ def simulate_run(
     time_limit_s: float | None = None,
     keep_log: bool = True,
 ) -> RunResult:
-    """One run of ``controller`` with ``localization`` ("single" | "dual") over ``route_latlon``."""
+    """One run of ``controller`` with ``localization`` ("single" | "dual") over ``route_latlon``
+    (entries ``(lat, lon)`` or ``(lat, lon, speed_mps, controller)``, module docstring)."""
     wall0, cpu0 = time.perf_counter(), time.process_time()
     if localization not in ("single", "dual"):
         raise SimRunError(f"unknown localization {localization!r}; known: single, dual")
     if len(route_latlon) < 2:
         raise SimRunError("a route needs at least two waypoints")
+    route_latlon, speeds, controllers = split_route(route_latlon)
     deadline_ms = cfg.control.nmpc.deadline_ms
     cfg = _run_config(cfg, localization, route_latlon[0])
     seq_world, seq_start, seq_clock = np.random.SeedSequence(seed).spawn(3)
@@ -170,7 +178,8 @@ def simulate_run(
     if time_limit_s is None:
         approach = math.hypot(sim_xy[0][0] - start_pose[0], sim_xy[0][1] - start_pose[1])
         mission_m = Route(sim_xy[0], sim_xy).length_m
-        time_limit_s = (approach + mission_m) / (common.min_speed_ratio * common.v_ref_mps) + cfg.sim.run.time_limit_margin_s
+        v_slowest = min([common.v_ref_mps, *(v for v in speeds or () if v is not None)])
+        time_limit_s = (approach + mission_m) / (common.min_speed_ratio * v_slowest) + cfg.sim.run.time_limit_margin_s
     latency_s = (world.rs3 if localization == "single" else world.um982).latency_s
     phase_s = float(np.random.default_rng(seq_clock).uniform(0.0, period_s))
 
@@ -196,7 +205,8 @@ def simulate_run(
         truth_y.append(tp.y_m)
         if not started and front_end.datum.is_set:
             proj = front_end.datum.projection
-            follower.start([proj.to_enu(lat, lon) for lat, lon in route_latlon], controller, t_s=t)
+            follower.start([proj.to_enu(lat, lon) for lat, lon in route_latlon], controller, t_s=t,
+                           segment_speeds=speeds, segment_controllers=controllers)
             started = True
         cycle = pipeline.step(t)
         records.append(cycle.record)
@@ -267,6 +277,19 @@ def simulate_run(
         trace=trace,
         log=cols if keep_log else None,
     )
+
+
+def split_route(route: list[tuple]) -> tuple[list[tuple[float, float]], list | None, list | None]:
+    """Route entries -> (lat, lon) pairs and the per-waypoint speeds / controllers (None when the
+    route has none of them)."""
+    for i, p in enumerate(route, start=1):
+        if len(p) not in (2, 4):
+            raise SimRunError(f"route entry {i}: expected (lat, lon) or (lat, lon, speed, controller), got {p!r}")
+    latlon = [(float(p[0]), float(p[1])) for p in route]
+    speeds = [p[2] if len(p) == 4 else None for p in route]
+    controllers = [p[3] if len(p) == 4 else None for p in route]
+    return (latlon, None if all(v is None for v in speeds) else speeds,
+            None if all(c is None for c in controllers) else controllers)
 
 
 def _columns(records: list[dict], keep_all: bool) -> dict[str, np.ndarray]:

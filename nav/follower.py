@@ -39,6 +39,15 @@ Departure #15: the reference zeroes the command while |e_y| > 1 m and resumes by
 error is back within 1 m; here the abort is latched. Departure #16: the state's age is measured
 from its own stamp (``t_s - state.t_s``), not from its arrival.
 
+Per-waypoint ``speed`` / ``controller`` (mission file columns; ``start(segment_speeds=,
+segment_controllers=)``, one entry per waypoint, None = empty = the configured v_ref / the run's
+controller) apply to the segment that **ends** at the waypoint (segment j: w_{j+1}'s; the
+connector: w1's; a rejoin connector into segment k: segment k's). ``speed`` replaces v_ref in the
+shared schedule (ramps, single 0.2 floor unchanged), capped at ``v_max_mps`` (the bridge clamp)
+and, where the law is NMPC (named, or by the hybrid's dispatch), at NMPC's bound on v;
+``controller`` replaces the run's controller there (the hybrid's dispatch only where it is
+``hybrid``) and is what the result reports as ``controller``. See ``nav.segment_values``.
+
 Events: one ``transition`` (from, to, reason) per phase change and one ``segment_complete``
 (index, segments_done) per completed segment (connectors included, index 0, segments_done
 unchanged) — the app persists them. Events from operator actions are delivered with the next
@@ -57,6 +66,7 @@ from nav.controllers.registry import make_alignment, make_controller
 from nav.monitor import state_problems
 from nav.path import Route, Segment, SegmentErrors, segment_complete, segment_errors
 from nav.schedule import scheduled_speed
+from nav.segment_values import SegmentValues
 from nav.types import State
 
 Phase = Literal["idle", "waiting", "aligning", "tracking", "holding", "paused", "finished", "aborted"]
@@ -103,17 +113,19 @@ class _Leg:
     seg: Segment
     index: int  # mission segment index reported (0 = a connector)
     along_ref: int  # mission segment whose projection gives ``along``
+    values: int  # mission segment whose speed / controller apply (a connector: of the waypoint it heads for)
 
 
 class Follower:
     """The mission state machine. Pure: no clock, no I/O; time arrives with each ``step``."""
 
-    def __init__(self, control: Control, runs: Runs):
+    def __init__(self, control: Control, runs: Runs, *, v_max_mps: float = math.inf):
         self._control = control
         self._common = control.common
         self._runs = runs
+        self._v_max_mps = float(v_max_mps)  # cap of per-segment speeds: the bridge clamp (pipeline)
         self._alignment = make_alignment(control)
-        self._controller: Controller | None = None
+        self._values: SegmentValues | None = None  # per-segment speeds / controllers of the run
         self._phase: str = "idle"
         self._final = False  # operator abort: resume refused
         self._waypoints: tuple[tuple[float, float], ...] = ()
@@ -162,7 +174,7 @@ class Follower:
 
     @property
     def controller(self) -> Controller | None:
-        return self._controller
+        return None if self._values is None else self._values.run_controller
 
     @property
     def mission_route(self) -> Route | None:
@@ -179,6 +191,7 @@ class Follower:
         rejoin: bool | None = None,
         origin_xy: tuple[float, float] | None = None,
         t_s: float | None = None,
+        segment_speeds: Sequence[float | None] | None = None, segment_controllers: Sequence[str | None] | None = None,
     ) -> None:
         """Begin a mission over ENU waypoints w1..wn with ``controller`` (instance or name).
 
@@ -188,7 +201,7 @@ class Follower:
         stands; ``rejoin=True`` asks the same for k = 1 (the robot had entered segment 1),
         ``rejoin=False`` drives a connector to w_k instead. ``origin_xy`` is the original start
         position, so that ``along`` stays on the original route's arc length across a restart
-        (default: w1 for a rejoin, i.e. a zero-length connector).
+        (default: w1 for a rejoin, i.e. a zero-length connector). Per-waypoint values: module docstring.
         """
         if self.engaged:
             raise FollowerError(f"a run is active (phase {self._phase}); abort it first")
@@ -203,9 +216,12 @@ class Follower:
             raise FollowerError(f"first_target {first_target} outside 1..{n_targets + 1}")
         if isinstance(controller, str):
             controller = make_controller(controller, self._control)
+        try:  # checked before anything changes: a refused start leaves the follower as it was
+            self._values = SegmentValues(self._control, controller, len(wps), segment_speeds, segment_controllers, self._v_max_mps)
+        except ValueError as exc:
+            raise FollowerError(str(exc)) from None
         if rejoin is None:
             rejoin = first_target > 1
-        self._controller = controller
         self._waypoints = wps
         self._origin_xy = None if origin_xy is None else (float(origin_xy[0]), float(origin_xy[1]))
         self._mission = None
@@ -326,11 +342,13 @@ class Follower:
                 out = self._alignment.compute(ControlInput(state, leg.seg, err, 0.0, dt_s, last))
                 return self._emit(out.v_mps, out.w_radps, self._alignment.name, leg, err, along, out.diagnostics)
             self._transition("tracking", "aligned", t_s)
-        v_d = scheduled_speed(common, leg.seg, err)
-        out = self._controller.compute(ControlInput(state, leg.seg, err, v_d, dt_s, last))
+        law = self._values.law(leg.values)
+        v_ref = self._values.v_ref(leg.values, law, leg.seg.length_m)
+        v_d = scheduled_speed(common, leg.seg, err, v_ref)
+        out = law.compute(ControlInput(state, leg.seg, err, v_d, dt_s, last))
         self._last_compute_s = t_s
-        label = out.diagnostics.get("constituent", self._controller.name)
-        diag = {**out.diagnostics, "v_d": v_d}
+        label = out.diagnostics.get("constituent", law.name)
+        diag = {**out.diagnostics, "v_d": v_d, "v_ref": common.v_ref_mps if v_ref is None else v_ref}
         return self._emit(out.v_mps, out.w_radps, label, leg, err, along, diag)
 
     # ------------------------------------------------------------------ helpers
@@ -343,7 +361,7 @@ class Follower:
         if self._mission is None:
             if kind == "fresh" and k == 1:  # the paper's waypoint zero: the robot's position
                 self._mission = Route((x_m, y_m), wps)
-                self._legs = [_Leg(s, i, i) for i, s in enumerate(self._mission.segments)]
+                self._legs = [_Leg(s, i, i, i) for i, s in enumerate(self._mission.segments)]
                 return
             self._mission = Route(self._origin_xy if self._origin_xy is not None else wps[0], wps)
         segs = self._mission.segments
@@ -354,19 +372,19 @@ class Follower:
         # k == 0: back to w1 (paused on the first connector); else the nearest point of segment k
         if k == 0:
             qx, qy = wps[0]
-            first = 1
+            first, values = 1, 0
         elif kind == "fresh":
             qx, qy = segs[k].x0_m, segs[k].y0_m
-            first = k
+            first, values = k, k - 1
         else:
             e = segment_errors(segs[k], x_m, y_m, 0.0)
             seg_k = segs[k]
             qx, qy = seg_k.x0_m + e.progress * seg_k.dx_m, seg_k.y0_m + e.progress * seg_k.dy_m
-            first = k
+            first, values = k, k
         legs: list[_Leg] = []
         if math.hypot(qx - x_m, qy - y_m) >= self._common.goal_radius_m:
-            legs.append(_Leg(Segment(x_m, y_m, qx, qy), 0, 0 if k == 0 else k))
-        legs.extend(_Leg(segs[i], i, i) for i in range(first, n))
+            legs.append(_Leg(Segment(x_m, y_m, qx, qy), 0, 0 if k == 0 else k, values))
+        legs.extend(_Leg(segs[i], i, i, i) for i in range(first, n))
         self._legs = legs
 
     def _enter_leg(self) -> None:
@@ -375,8 +393,8 @@ class Follower:
 
     def _reset_laws(self) -> None:
         self._alignment.reset()
-        if self._controller is not None:
-            self._controller.reset()
+        if self._values is not None:  # the run's controller and the segments' own ones
+            self._values.reset()
         self._last_compute_s = None
 
     def _complete_leg(self, t_s: float) -> None:

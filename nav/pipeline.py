@@ -56,7 +56,8 @@ class Pipeline:
                  monitor: SafetyMonitor | None = None):
         self.config = config
         self.front_end = front_end
-        self.follower = follower if follower is not None else Follower(config.control, config.safety.runs)
+        self.follower = follower if follower is not None else Follower(
+            config.control, config.safety.runs, v_max_mps=config.safety.bridge.v_clamp_mps)
         self.monitor = monitor if monitor is not None else SafetyMonitor(config.control.common, config.safety.mux)
         self._mux = config.safety.mux
         self._last_applied = (0.0, 0.0)

@@ -10,19 +10,23 @@ reason ``control_loop_not_running``) instead of failing.
 from __future__ import annotations
 
 import asyncio
+import sys
 from typing import Any
 
-from fastapi import APIRouter, Depends, Response, WebSocket, WebSocketDisconnect
+import anyio
+from fastapi import APIRouter, Depends, Query, Request, Response, WebSocket, WebSocketDisconnect
 from pydantic import BaseModel, ConfigDict
 
 from app.api.deps import RuntimeDep, ViewerDep
-from app.auth import Principal, ws_require_viewer
+from app.auth import Principal, require_viewer, ws_require_viewer
 from app.runtime.snapshot import EMPTY_STATUS, make_snapshot
 
 router = APIRouter(tags=["status"])
 _OFFLINE = make_snapshot(0, 0.0, {**EMPTY_STATUS, "localization": {
     **EMPTY_STATUS["localization"], "reasons": ["control_loop_not_running"]}})
 _OFFLINE_PERIOD_S = 1.0
+_AUTH_THREADS = 2
+_AUTH_LIMITER: anyio.CapacityLimiter | None = None
 
 
 class StatusOut(BaseModel):
@@ -48,10 +52,43 @@ def _live(runtime: Any) -> bool:
     return runtime is not None and getattr(runtime, "started", False)
 
 
+async def _status_viewer(request: Request) -> Principal:
+    """``require_viewer`` (same 401/429 answers) in at most ``_AUTH_THREADS`` worker threads.
+
+    Why not the app-wide thread pool (40 threads): the status is polled by every page and every
+    client at the control rate; 50 pollers kept ~40 pool threads runnable, each waiting its turn
+    for the GIL, and the control thread waited behind all of them at every wake-up (tens of ms;
+    ``rownav bench loop``). The token lookup touches SQLite, so it stays off the event loop.
+    """
+    return await anyio.to_thread.run_sync(require_viewer, request, limiter=_auth_limiter())
+
+
+def _auth_limiter() -> anyio.CapacityLimiter:
+    global _AUTH_LIMITER
+    if _AUTH_LIMITER is None:  # created inside the running event loop
+        _AUTH_LIMITER = anyio.CapacityLimiter(_AUTH_THREADS)
+    return _AUTH_LIMITER
+
+
 @router.get("/api/status", response_class=Response, responses={200: {"model": StatusOut}})
-def get_status(runtime: RuntimeDep, _user: ViewerDep) -> Response:
-    text = runtime.status_json() if _live(runtime) else _OFFLINE.json
-    return Response(text, media_type="application/json")
+async def get_status(request: Request, _user: Principal = Depends(_status_viewer)) -> Response:
+    """The latest snapshot's JSON bytes, answered on the event loop (no thread hop, no encoding)."""
+    runtime = request.app.state.runtime
+    body = runtime.status_body() if _live(runtime) else _OFFLINE.body
+    return Response(body, media_type="application/json")
+
+
+@router.get("/api/debug/loop")
+def get_debug_loop(runtime: RuntimeDep, _user: ViewerDep, cycles: int = Query(0, ge=0, le=600)) -> dict:
+    """The control loop's measured periods (clock ms, the rate keeper's window, oldest first) and
+    per-phase timings of its cycles (``app.runtime.profile``): what ``rownav bench loop`` reads;
+    ``?cycles=N`` adds the last N cycles' timings one by one."""
+    if not _live(runtime):
+        return {"running": False, "periods_ms": [], "phases_ms": {}}
+    loop = runtime.loop
+    return {"running": True, "periods_ms": loop.rate.periods_ms(), "phases_ms": loop.profile.percentiles(),
+            "switch_interval_s": sys.getswitchinterval(), "cycles": loop.profile.recent(cycles),
+            "gc_ms": loop.gc_pauses.stats()}
 
 
 @router.websocket("/api/ws/status")

@@ -175,6 +175,11 @@ class RateKeeper:
         self._work_start_wall = time.perf_counter()
         return now
 
+    def periods_ms(self) -> list[float]:
+        """The measured periods of the window (clock ms), oldest first."""
+        with self._lock:
+            return list(self._periods_ms)
+
     def stats(self) -> dict:
         """``period_ms_p50``/``p99`` (clock ms), ``overruns``, ``work_ms_p50``/``p99`` (wall ms)."""
         with self._lock:

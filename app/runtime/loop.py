@@ -28,6 +28,7 @@ from queue import Empty, SimpleQueue
 from typing import Any, Callable
 
 from app.runtime.clock import Clock, RateKeeper
+from app.runtime.profile import CycleProfile, GcPauses
 from app.runtime.runs import RunBook
 from app.runtime.snapshot import Snapshot, datum_block, empty_snapshot, localization_block, make_snapshot, pose_block
 from drivers.streams import DecodeErrorRecord
@@ -63,6 +64,8 @@ class ControlLoop:
         self.extra_status = extra_status
         self.static_status = dict(static_status or {})
         self.rate = RateKeeper(clock, cfg.control.common.period_s)
+        self.profile = CycleProfile()
+        self.gc_pauses = GcPauses()
         self.actions: SimpleQueue = SimpleQueue()
         self.confirmations: SimpleQueue = SimpleQueue()
         self.runs = RunBook(cfg, pipeline, recorder, world)
@@ -83,6 +86,7 @@ class ControlLoop:
     # ------------------------------------------------------------------ thread control
 
     def start(self) -> None:
+        self.gc_pauses.install()
         self._thread = threading.Thread(target=self._run, name="rownav-control", daemon=True)
         self._thread.start()
 
@@ -90,6 +94,7 @@ class ControlLoop:
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout_s)
+        self.gc_pauses.uninstall()
 
     @property
     def snapshot(self) -> Snapshot:
@@ -124,6 +129,8 @@ class ControlLoop:
                     log.exception("zero command after a failed cycle")
 
     def cycle(self, t: float) -> None:
+        prof = self.profile
+        prof.begin(self.rate.lag_ms)
         self._drain_inbox()
         while True:
             try:
@@ -131,13 +138,20 @@ class ControlLoop:
             except Empty:
                 break
             self.runs.confirmed(run_id, done, token)
+        prof.mark("drain")
         self._actions(t)
+        prof.mark("actions")
         teleop, default = self.teleop, self.default  # one read: the status shows what was arbitrated
         cyc = self.pipeline.step(t, teleop, default)
+        prof.mark("step")
         cmd = cyc.command
         self.bridge.send(cmd.v_mps, cmd.w_radps, t)
+        prof.mark("bridge")
         self.runs.after_step(cyc, t)
+        prof.mark("runs")
         self._publish(cyc, t, teleop, default)
+        prof.mark("publish")
+        prof.end()
 
     def _drain_inbox(self) -> None:
         feed = self.front_end.feed

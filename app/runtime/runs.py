@@ -8,6 +8,10 @@ until the next start). Rules (CONTRACT.md Sec. 3, issue 4):
   valid (the monitor's reasons), or when the first waypoint is farther than
   ``safety.runs.approach_limit_m`` from the robot. Waypoints are projected with this session's
   datum.
+* a mission's per-waypoint ``speed`` / ``controller`` (``speeds`` / ``controllers``, one entry
+  per waypoint, None for an empty cell) go to the follower with the waypoints, on start and on the
+  resume of an interrupted run (a pause keeps them in the follower); ``nav.follower`` says which
+  segment each governs.
 * pause: zero command, progress kept. resume: rejoins the first segment not yet completed from
   where the robot stands (``nav.follower``); the rejoin point must also be within the approach
   limit and localization valid. An interrupted run resumes from its **persisted** ``segments_done``
@@ -130,13 +134,14 @@ class RunBook:
         return {"state": self.ctx.state}
 
     def _a_start(self, t_s: float, run_id: int, mission_id: int, controller: str, waypoints: list,
-                 started_epoch_s: float | None = None) -> dict:
+                 started_epoch_s: float | None = None, speeds: list | None = None,
+                 controllers: list | None = None) -> dict:
         self._busy()
         state = self._valid_state(t_s)
         wps = self._project(waypoints)
         self._approach(state, Segment(wps[0][0], wps[0][1], wps[0][0], wps[0][1]), "the first waypoint")
         try:
-            self.follower.start(wps, controller, t_s=t_s)
+            self.follower.start(wps, controller, t_s=t_s, segment_speeds=speeds, segment_controllers=controllers)
         except FollowerError as exc:
             raise _action_error(409, str(exc)) from None
         self.ctx = RunCtx(run_id, mission_id, controller, len(wps) - 1, t_s)
@@ -187,7 +192,8 @@ class RunBook:
             origin = self._project([info["origin"]])[0]
         rejoin = k > 1 or int(info.get("segment_index", 0)) >= 1
         try:
-            self.follower.start(wps, info["controller"], first_target=k, rejoin=rejoin, origin_xy=origin, t_s=t_s)
+            self.follower.start(wps, info["controller"], first_target=k, rejoin=rejoin, origin_xy=origin, t_s=t_s,
+                                segment_speeds=info.get("speeds"), segment_controllers=info.get("controllers"))
         except FollowerError as exc:
             raise _action_error(409, str(exc)) from None
         self.ctx = RunCtx(run_id, info["mission_id"], info["controller"], len(wps) - 1, t_s,

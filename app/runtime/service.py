@@ -13,6 +13,7 @@ leaves nothing stored (the row written just before the loop's final check is rem
 
 from __future__ import annotations
 
+import gc
 import logging
 import math
 import sys
@@ -57,9 +58,10 @@ def run_public(run: Run) -> dict:
 
 class Runtime:
     def __init__(self, cfg: Config, db_path: str | Path, *, sim: bool = False, sim_rate: float = 1.0,
-                 viewer_port: int | None = None, seed: int | None = None):
+                 viewer_port: int | None = None, seed: int | None = None, freeze_gc: bool = False):
         self.cfg = cfg
         self.db_path = Path(db_path)
+        self.freeze_gc = freeze_gc
         self.sim = bool(sim)
         self.mode = "sim" if self.sim else "hardware"
         self.clock = ScaledClock(sim_rate, max_lead_s=cfg.sim.max_clock_lead_s) if self.sim else MonotonicClock()
@@ -102,6 +104,8 @@ class Runtime:
         self.loop.start()
         self.started = True
         self._start_viewer()
+        if self.freeze_gc:
+            freeze_heap()
 
     def stop(self) -> None:
         if not self.started:
@@ -154,6 +158,10 @@ class Runtime:
 
     def status_json(self) -> str:
         return self.loop.snapshot.json if self.loop is not None else empty_snapshot(self.mode).json
+
+    def status_body(self) -> bytes:
+        """The latest status as JSON bytes (serialised once per cycle, shared by all readers)."""
+        return self.loop.snapshot.body if self.loop is not None else empty_snapshot(self.mode).body
 
     @property
     def status_seq(self) -> int:
@@ -221,12 +229,16 @@ class Runtime:
                 mission = mission_store.get_mission(s, mission_id)
                 if mission is None:
                     raise RuntimeConflict(404, f"no mission {mission_id}")
-                wps = [(w.lat, w.lon) for w in mission_store.waypoint_rows(s, mission_id)]
+                rows = mission_store.waypoint_rows(s, mission_id)
+                wps = [(w.lat, w.lon) for w in rows]
+                speeds, controllers = [w.speed for w in rows], [w.controller for w in rows]  # per-waypoint columns
                 mission_info = {"id": mission.id, "name": mission.name, "file_hash": mission.file_hash,
                                 "source_name": mission.source_name, "source_format": mission.source_format,
                                 "waypoints": len(wps), "length_m": mission.length_m,
                                 "segments": [{"length_m": L, "class": segment_class(L, self.cfg.control.hybrid)}
                                              for L in mission.segment_lengths_m]}
+                if any(v is not None for v in speeds + controllers):  # what the follower is given
+                    mission_info["waypoint_values"] = {"speed": speeds, "controller": controllers}
             if not wps:
                 raise RuntimeConflict(409, f"mission {mission_id} has no waypoints")
             self._precheck_start(wps[0])
@@ -241,7 +253,8 @@ class Runtime:
                 run_id, started_epoch_s = run.id, run.started_at.timestamp()
             try:
                 answer = self._submit("start", run_id=run_id, mission_id=mission_id, controller=controller,
-                                      waypoints=wps, started_epoch_s=started_epoch_s)
+                                      waypoints=wps, started_epoch_s=started_epoch_s, speeds=speeds,
+                                      controllers=controllers)
             except RuntimeConflict:
                 with self.sessions() as s, s.begin():
                     row = s.get(Run, run_id)
@@ -297,9 +310,11 @@ class Runtime:
                 raise RuntimeConflict(409, f"run {run_id} is {run['state']}; only a paused or interrupted run resumes")
             with self.sessions() as s:
                 row = s.get(Run, run_id)
-                wps = [(w.lat, w.lon) for w in mission_store.waypoint_rows(s, row.mission_id)]
+                rows = mission_store.waypoint_rows(s, row.mission_id)
+                wps = [(w.lat, w.lon) for w in rows]
                 prov = row.provenance or {}
                 info = {"mission_id": row.mission_id, "controller": row.controller, "waypoints": wps,
+                        "speeds": [w.speed for w in rows], "controllers": [w.controller for w in rows],
                         "segments_done": row.segments_done, "segment_index": row.segment_index,
                         "t_base_s": self._t_base(s, run_id), "started_epoch_s": row.started_at.timestamp(),
                         "origin": prov.get("waypoint_zero")}
@@ -390,6 +405,22 @@ class Runtime:
             return fut.result(timeout=self.cfg.safety.runs.action_timeout_s)
         except FutureTimeout:
             raise RuntimeConflict(503, "the simulated world did not answer in time") from None
+
+
+def freeze_heap() -> None:
+    """Move every object alive now (modules, the app, the runtime) out of the cyclic collector's
+    reach (``gc.freeze``), after one last full collection.
+
+    Why (``rownav bench loop``): a full (generation 2) collection walks the whole heap -- FastAPI,
+    SQLAlchemy, pydantic, numpy/scipy, pyproj, the simulator: 70-100 ms here -- holding the GIL,
+    in whichever thread triggered it, so every such pass stopped the control loop (wake-ups up to
+    100 ms late). These start-up objects live as long as the process; frozen, a full pass scans
+    only what was allocated since, and takes a few ms. Reference counting still frees everything
+    as before; only cycles among frozen objects are never collected (there are none worth it).
+    ``rownav serve`` asks for this; tests, which build many runtimes in one process, do not.
+    """
+    gc.collect()
+    gc.freeze()
 
 
 def _check_command(cfg: Config, v_mps: Any, w_radps: Any) -> None:

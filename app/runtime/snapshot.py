@@ -1,9 +1,9 @@
 """The status snapshot the control loop publishes every cycle (CONTRACT.md Sec. 2 ``GET /api/status``).
 
-One immutable :class:`Snapshot` per cycle: the status dict (JSON-safe: NaN/inf become null) and
-its JSON text, built once in the control thread and handed to every reader (``GET /api/status``,
-``WS /api/ws/status``, the viewer) without copying or locking. The dict is never mutated after
-publication.
+One immutable :class:`Snapshot` per cycle: the status dict (JSON-safe: NaN/inf become null),
+built once in the control thread and handed to every reader (``GET /api/status``, ``WS
+/api/ws/status``, the viewer) without copying or locking, and its JSON text, serialised once on
+the reading side and cached. The dict is never mutated after publication.
 
 Shape: the contract's keys (``mode``, ``state``, ``mission_id``, ``run_id``, ``segment_index``,
 ``segments_done``, ``segment_count``, ``pose``, ``errors``, ``localization``, ``command``,
@@ -18,17 +18,38 @@ freshness), i.e. exactly what decides whether the robot may drive.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
-
 from app.runtime.runlog import clean
 
 
-@dataclass(frozen=True, slots=True)
 class Snapshot:
-    seq: int
-    t_s: float
-    data: dict
-    json: str
+    """One cycle's status: ``data`` (cleaned, never mutated) and its JSON, serialised once, by the
+    first reader that asks (an HTTP or websocket thread, not the control thread), then cached:
+    50 pollers of one cycle share one ``json.dumps``. Two first readers racing both compute the
+    same text; either assignment is fine (an attribute store is atomic under the GIL)."""
+
+    __slots__ = ("seq", "t_s", "data", "_json", "_body")
+
+    def __init__(self, seq: int, t_s: float, data: dict):
+        self.seq = seq
+        self.t_s = t_s
+        self.data = data
+        self._json: str | None = None
+        self._body: bytes | None = None
+
+    @property
+    def json(self) -> str:
+        text = self._json
+        if text is None:
+            text = self._json = json.dumps(self.data, allow_nan=False, separators=(",", ":"))
+        return text
+
+    @property
+    def body(self) -> bytes:
+        """The JSON as UTF-8 bytes (what ``GET /api/status`` sends)."""
+        body = self._body
+        if body is None:
+            body = self._body = self.json.encode()
+        return body
 
 
 EMPTY_STATUS = {
@@ -44,8 +65,7 @@ EMPTY_STATUS = {
 
 
 def make_snapshot(seq: int, t_s: float, data: dict) -> Snapshot:
-    data = clean(data)
-    return Snapshot(seq, t_s, data, json.dumps(data, allow_nan=False, separators=(",", ":")))
+    return Snapshot(seq, t_s, clean(data))
 
 
 def empty_snapshot(mode: str | None) -> Snapshot:
