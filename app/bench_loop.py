@@ -71,11 +71,15 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def stats_ms(values: list[float]) -> dict:
+def stats_ms(values: list[float], target_ms: float | None = None) -> dict:
+    """p50/p99/max/n; with ``target_ms`` also ``off_goal``: how many are more than GOAL_MS from it
+    (a count is steadier than a p99 of ~200 samples, which is their second largest)."""
     if not values:
-        return {"p50": None, "p99": None, "max": None, "n": 0}
+        return {"p50": None, "p99": None, "max": None, "n": 0, "off_goal": None}
     a = np.asarray(values, dtype=float)
-    return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)), "max": float(a.max()), "n": len(a)}
+    off = int(np.count_nonzero(np.abs(a - target_ms) > GOAL_MS)) if target_ms is not None else None
+    return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)), "max": float(a.max()),
+            "n": len(a), "off_goal": off}
 
 
 def periods_from_observations(obs: dict[int, float]) -> list[float]:
@@ -157,6 +161,41 @@ def wait_ready(base: str, token: str, proc: subprocess.Popen, timeout_s: float =
     raise BenchLoopError(f"the server was not ready within {timeout_s:.0f} s: {last}")
 
 
+# ---------------------------------------------------------------- the host's own jitter
+
+# A bare 10 Hz loop in its own process (no GIL shared with anything, absolute deadlines like the
+# rate keeper): its periods over the same window are what this machine gives any periodic
+# program at that moment. On a shared virtual machine they are far from exact (a vCPU is
+# descheduled by the host for tens of ms at times), so the loop's figures are read against them.
+_REFERENCE = """
+import json, sys, time
+period, end = float(sys.argv[1]), time.monotonic() + float(sys.argv[2])
+nxt, last, out = time.monotonic() + period, None, []
+while nxt < end:
+    time.sleep(max(0.0, nxt - time.monotonic()))
+    now = time.monotonic()
+    if last is not None:
+        out.append((now - last) * 1000.0)
+    last, nxt = now, nxt + period
+print(json.dumps(out))
+"""
+
+
+def start_reference(period_s: float, seconds: float) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-c", _REFERENCE, repr(period_s), repr(seconds)],
+                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
+
+
+def reference_periods(proc: subprocess.Popen) -> list[float]:
+    try:
+        out, _ = proc.communicate(timeout=10.0)
+        periods = json.loads(out or b"[]")
+    except (subprocess.TimeoutExpired, ValueError):
+        proc.kill()
+        return []
+    return [float(p) for p in periods] if isinstance(periods, list) else []
+
+
 # ---------------------------------------------------------------- the load
 
 
@@ -236,7 +275,9 @@ def bench(seconds: float, clients: int, uploads: int = UPLOADS) -> dict:
                 before = wait_ready(base, token, proc)
             except BenchLoopError as exc:
                 raise BenchLoopError(f"{exc}\n  server log ({log_path.name}):\n{_log_tail(log_path)}") from None
+            ref = start_reference(cfg.control.common.period_s, seconds)
             load = asyncio.run(_load(base, token, seconds, clients, csv, uploads, proc))
+            load["reference_ms"] = reference_periods(ref)
             after = _get_json(base, token, "/api/status") or {}
             debug = _get_json(base, token, "/api/debug/loop")
             if proc.poll() is not None:
@@ -264,7 +305,7 @@ def summarize(cfg: Any, seconds: float, clients: int, before: dict, after: dict,
     else:
         periods = periods_from_observations(obs)
         source = "consecutive cycles observed in GET /api/status (loop.cycles, t_s)"
-    period = stats_ms(periods)
+    period = stats_ms(periods, target_ms)
     overruns = _delta(lb, la, "overruns")
     skipped = _delta(lb, la, "clock_skipped_s")
     rate = la.get("rate") if isinstance(la.get("rate"), (int, float)) else 1.0
@@ -283,6 +324,8 @@ def summarize(cfg: Any, seconds: float, clients: int, before: dict, after: dict,
         "status": {"requests": lat["n"], "rate_per_s": lat["n"] / load["wall_s"] if load["wall_s"] > 0 else None,
                    "latency_ms": {k: lat[k] for k in ("p50", "p99", "max")}, "errors": load["errors"]},
         "uploads": load["uploads"],
+        "host_reference_ms": stats_ms(load.get("reference_ms") or [], target_ms),
+        "gc_ms": debug.get("gc_ms") if isinstance(debug, dict) else None,
         "phases_ms": debug.get("phases_ms") if isinstance(debug, dict) else None,
         "switch_interval_s": debug.get("switch_interval_s") if isinstance(debug, dict) else None,
         "goal": {"p99_within_ms": GOAL_MS, "met": met},
@@ -304,7 +347,7 @@ def print_report(r: dict) -> None:
           f"{n_up} uploads of {WAYPOINTS} waypoints (rownav serve --sim, loopback)")
     cov = f"{lp['observed_periods']} periods of {lp['cycles']} cycles" if lp["cycles"] else f"{lp['observed_periods']} periods"
     print(f"  loop period ms      p50 {_f(p['p50'])}  p99 {_f(p['p99'])}  max {_f(p['max'])}   "
-          f"(target {lp['target_period_ms']:g}; {cov})")
+          f"(target {lp['target_period_ms']:g}; {cov}; {_f(p.get('off_goal'), 'd')} off by > {GOAL_MS:g} ms)")
     print(f"  overruns            {_f(lp['overruns'], 'd')} during the bench; cycles {_f(lp['cycles'], 'd')} of "
           f"{lp['expected_cycles']:.0f} due by the wall clock"
           + (f"; the sim clock skipped {lp['clock_skipped_s']:.2f} s ({lp['clock_skips']} stalls of the world thread)"
@@ -313,12 +356,21 @@ def print_report(r: dict) -> None:
     if w:
         print(f"  server window       period p50 {_f(w.get('period_ms_p50'))}  p99 {_f(w.get('period_ms_p99'))}  "
               f"work p50 {_f(w.get('work_ms_p50'))}  p99 {_f(w.get('work_ms_p99'))}  overruns {_f(w.get('overruns'), 'd')}")
+    ref = r.get("host_reference_ms") or {}
+    if ref.get("n"):
+        print(f"  host reference ms   p50 {_f(ref['p50'])}  p99 {_f(ref['p99'])}  max {_f(ref['max'])}   ({ref['n']} "
+              f"periods; {_f(ref.get('off_goal'), 'd')} off by > {GOAL_MS:g} ms: a bare 10 Hz sleep loop in its own "
+              f"process, same window, i.e. this machine's own jitter)")
     ph = r.get("phases_ms") or {}
     if ph:
         parts = "  ".join(f"{k} {_f(v.get('p50'))}/{_f(v.get('p99'))}" for k, v in ph.items() if isinstance(v, dict))
         sw = r.get("switch_interval_s")
         print(f"  cycle phases ms     p50/p99: {parts}"
               + (f"  (GIL switch interval {sw * 1000:g} ms)" if isinstance(sw, (int, float)) else ""))
+    gcs = r.get("gc_ms") or {}
+    if gcs:
+        parts = "  ".join(f"{k} {v.get('count')}x max {_f(v.get('max'))}" for k, v in gcs.items() if isinstance(v, dict))
+        print(f"  garbage collector   {parts}  (frozen objects {gcs.get('frozen')})")
     lat = st["latency_ms"]
     err = ", ".join(f"{k} {v}" for k, v in st["errors"].items()) or "none"
     print(f"  GET /api/status     {st['requests']} requests, {_f(st['rate_per_s'], '.1f')} req/s, latency ms "

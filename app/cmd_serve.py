@@ -43,7 +43,21 @@ def build_runtime(cfg: Config, args: Any) -> Any:
     if not (rate > 0 and rate <= 1000):
         raise ConfigError(f"--sim-rate must be a number in (0, 1000], got {rate}")
     return Runtime(cfg, cfg.server.db_path, sim=bool(getattr(args, "sim", False)), sim_rate=rate,
-                   viewer_port=cfg.server.viewer_port, freeze_gc=not os.environ.get("H15_NOFREEZE"))
+                   viewer_port=cfg.server.viewer_port, tune_gc=True)
+
+
+def tune_interpreter(cfg: Config) -> None:
+    """The GIL switch interval for a process whose 10 Hz control thread shares it with uvicorn.
+
+    A thread that wakes up (the control loop at its deadline) while another thread runs Python
+    code waits a whole switch interval before the interpreter makes the busy thread let go of
+    the GIL: CPython's default 5 ms is then the entire 5 ms budget of issue 4 (one CPU-bound
+    thread next to a 10 Hz sleeper: wake-ups 5.3 ms late at 5 ms, 1.3 ms at 1 ms). Under
+    ``rownav bench loop`` the share of control periods more than 5 ms off fell from ~15 % to ~10 %
+    (``server.gil_switch_interval_s``, 1 ms by default). The cost is more frequent hand-offs
+    between the HTTP threads, not measurable in the status request rate.
+    """
+    sys.setswitchinterval(cfg.server.gil_switch_interval_s)
 
 
 def run(args: Any) -> int:
@@ -77,8 +91,7 @@ def run(args: Any) -> int:
     except ConfigError as exc:
         print(f"rownav serve: {exc}", file=sys.stderr)
         return 2
-    if os.environ.get("H15_SWITCH"):
-        sys.setswitchinterval(float(os.environ["H15_SWITCH"]))
+    tune_interpreter(cfg)
     app = create_app(cfg, db_path, runtime=runtime)
     app.state.sim = bool(getattr(args, "sim", False))
     app.state.sim_rate = float(getattr(args, "sim_rate", 1.0) or 1.0)

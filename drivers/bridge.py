@@ -160,8 +160,9 @@ class BridgeRunner:
         with self._lock:
             return self.bridge.submit(v_mps, w_radps, t_s)
 
-    def poll(self, t_s: float) -> bytes:
-        """One pass: write what the bridge says (returns it), then drain feedback."""
+    def poll(self, t_s: float, read_feedback: bool = True) -> bytes:
+        """One pass: write what the bridge says (returns it), then drain feedback (unless another
+        thread reads it with :meth:`read_feedback`)."""
         with self._lock:
             out = self.bridge.tick(t_s)
         if out:
@@ -170,8 +171,13 @@ class BridgeRunner:
             except TransportError as exc:
                 self.write_errors += 1
                 self.last_error = str(exc)
-        self._read_feedback(t_s)
+        if read_feedback:
+            self._read_feedback(t_s)
         return out
+
+    def read_feedback(self, t_s: float) -> None:
+        """Read and decode what the Feather has sent (stamped ``t_s``); never blocks."""
+        self._read_feedback(t_s)
 
     def _read_feedback(self, t_s: float) -> None:
         try:

@@ -95,11 +95,15 @@ class SerialTransport:
         write_timeout_s: float = 0.5,
         clock: Clock = time.monotonic,
         name: str | None = None,
+        drain: bool = True,
     ):
         self.url = url
         self.baud = baud
         self.name = name or url
         self.write_timeout_s = write_timeout_s
+        # drain: write() also waits until the bytes have left (flush = tcdrain). A caller that must
+        # not wait (the control thread's command line) passes drain=False: the kernel sends them.
+        self.drain = drain
         self._clock = clock
         self._backoff = Backoff(reopen_backoff_min_s, reopen_backoff_max_s)
         self._port: serial.SerialBase | None = None
@@ -206,7 +210,8 @@ class SerialTransport:
             raise TransportError(f"{self.url}: not connected ({self.last_error or 'not opened'})")
         try:
             n = self._port.write(data)
-            self._port.flush()
+            if self.drain:
+                self._port.flush()
         except serial.SerialTimeoutException as exc:
             raise self._lost("write (timeout)", exc) from None
         except (serial.SerialException, OSError) as exc:

@@ -391,6 +391,8 @@ class Server(_Section):
     session_cookie_max_age_s: int = Field(30 * 86400, gt=0, description="browser login lifetime")
     min_token_chars: int = Field(16, ge=1, description="shorter ROWNAV_TOKEN refused off loopback")
     run_log_flush_s: float = Field(0.5, gt=0, description="run samples written to the DB and files at least this often (wall s)")
+    gil_switch_interval_s: float = Field(0.001, gt=0, le=0.005, description="rownav serve: sys.setswitchinterval; "
+                                         "a woken thread (the control loop) waits this long for the GIL a busy one holds")
 
 
 class Config(_Section):

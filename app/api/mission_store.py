@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import hashlib
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any, NamedTuple, Sequence
 
-from sqlalchemy import func, select
+from sqlalchemy import func, insert, select
 from sqlmodel import Session
 
 from app.api.schemas import MissionOut, SegmentOut, WaypointOut
@@ -39,8 +39,17 @@ def canonical_hash(waypoints: Sequence[Waypoint]) -> str:
     return sha256_hex(to_csv(waypoints).encode("utf-8"))
 
 
+class StoredWaypoint(NamedTuple):
+    """A waypoint as just stored (the columns ``mission_out`` reads)."""
+
+    lat: float
+    lon: float
+    speed: float | None
+    controller: str | None
+
+
 def create_mission(session: Session, parsed: ParsedMission, name: str, source_name: str | None,
-                   file_hash: str) -> tuple[Mission, list[WaypointRow]]:
+                   file_hash: str) -> tuple[Mission, list[StoredWaypoint]]:
     """Store mission and waypoints in one transaction (all or nothing)."""
     lengths = segment_lengths_m([(w.lat_deg, w.lon_deg) for w in parsed.waypoints])
     mission = Mission(name=name, source_format=parsed.format, source_name=source_name, file_hash=file_hash,
@@ -49,10 +58,13 @@ def create_mission(session: Session, parsed: ParsedMission, name: str, source_na
     try:
         session.add(mission)
         session.flush()
-        rows = [WaypointRow(mission_id=mission.id, seq=k, lat=w.lat_deg, lon=w.lon_deg, speed=w.speed_mps,
-                            controller=w.controller) for k, w in enumerate(parsed.waypoints)]
-        session.add_all(rows)
+        values = [{"mission_id": mission.id, "seq": k, "lat": w.lat_deg, "lon": w.lon_deg, "speed": w.speed_mps,
+                   "controller": w.controller} for k, w in enumerate(parsed.waypoints)]
+        # one executemany in the session's transaction, no ORM object per waypoint: 10,000 ORM rows
+        # kept ~10^5 objects alive for the garbage collector to walk, holding the GIL (bench loop)
+        session.connection().execute(insert(WaypointRow.__table__), values)
         session.commit()
+        rows = [StoredWaypoint(v["lat"], v["lon"], v["speed"], v["controller"]) for v in values]
     except Exception:
         session.rollback()
         raise

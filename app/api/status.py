@@ -88,7 +88,8 @@ def get_debug_loop(runtime: RuntimeDep, _user: ViewerDep, cycles: int = Query(0,
     loop = runtime.loop
     return {"running": True, "periods_ms": loop.rate.periods_ms(), "phases_ms": loop.profile.percentiles(),
             "switch_interval_s": sys.getswitchinterval(), "cycles": loop.profile.recent(cycles),
-            "gc_ms": loop.gc_pauses.stats()}
+            "gc_ms": loop.gc_pauses.stats(),
+            "gc_slack": None if loop.gc_slack is None else loop.gc_slack.stats()}
 
 
 @router.websocket("/api/ws/status")

@@ -5,7 +5,8 @@ Modules: ``clock`` (monotonic / scaled clocks, rate keeper), ``devices`` (device
 ``simworld`` (the simulated world behind pseudo-terminals), ``simstate`` (the simulated pose across
 restarts), ``loop`` (the control thread), ``runs`` (run bookkeeping inside it), ``snapshot``
 (the status object), ``recorder`` (the database and log-file writer thread), ``runlog`` (CSV and
-MCAP files), ``service`` (the Runtime object).
+MCAP files), ``service`` (the Runtime object), ``profile`` (per-cycle timings, collector pauses),
+``gcslack`` (the garbage collector run in the control cycle's slack).
 """
 
 from app.runtime.service import Runtime, RuntimeConflict, run_public

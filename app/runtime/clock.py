@@ -175,6 +175,10 @@ class RateKeeper:
         self._work_start_wall = time.perf_counter()
         return now
 
+    def slack_wall_s(self) -> float:
+        """Wall seconds left until the next deadline (negative: already late)."""
+        return (self._next_s - self.clock.now()) / self.clock.rate
+
     def periods_ms(self) -> list[float]:
         """The measured periods of the window (clock ms), oldest first."""
         with self._lock:

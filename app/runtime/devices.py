@@ -8,11 +8,12 @@ set-up when ``ntrip.enabled``. Simulation: the same readers open the slave ends 
 world's pseudo-terminals (:mod:`app.runtime.simworld`), whose thread is started here too.
 
 The Feather bridge (:class:`BridgeIO`): the control loop hands it each cycle's command and it
-writes the line at once (the one I/O the control thread does); its own watchdog thread polls the
-bridge every ``safety.bridge.watchdog_check_s`` when the loop has not, so a stalled control
-thread still ends in zero lines after ``safety.bridge.watchdog_s`` (0.6 s, paper Sec. Safety),
-with the Feather's 0.75 s firmware watchdog behind it. Feedback lines go to the same inbox (the
-front ends' heading check uses the measured speed). At shutdown the bridge writes its final zero.
+writes the line at once (the one I/O the control thread does, without waiting for it to drain); its own
+thread reads the Feather's feedback as it arrives and polls the bridge every
+``safety.bridge.watchdog_check_s`` when the loop has not, so a stalled control thread still ends
+in zero lines after ``safety.bridge.watchdog_s`` (0.6 s, paper Sec. Safety), with the Feather's
+0.75 s firmware watchdog behind it. Feedback lines go to the same inbox (the front ends' heading
+check uses the measured speed). At shutdown the bridge writes its final zero.
 """
 
 from __future__ import annotations
@@ -35,7 +36,16 @@ READER_WAIT_S = 0.02  # wall: a reader sleeps in select at most this long betwee
 
 
 class BridgeIO:
-    """The bridge runner with one lock around every tick + write, used by two threads."""
+    """The bridge runner with one lock around every tick + write + read, used by two threads.
+
+    The control thread's :meth:`send` only writes the line (the transport is built with
+    ``drain=False``: no ``tcdrain`` after the write) and reads nothing. Each system call lets go
+    of the GIL, and under HTTP load each one cost the control thread up to a GIL switch interval
+    or more to get it back (``rownav bench loop``: bridge phase p99 15-90 ms, with a read and a
+    drain in it). The Feather's feedback is read by the bridge thread
+    (:meth:`watchdog`), which sleeps in ``select`` on the port until bytes arrive and stamps them
+    at arrival; it also polls the bridge when the loop has not for a check period.
+    """
 
     def __init__(self, runner: BridgeRunner, clock: Clock, check_s: float):
         self.runner = runner
@@ -52,23 +62,29 @@ class BridgeIO:
             if self.closed:
                 return b""
             self.runner.submit(v_mps, w_radps, t_s)
-            out = self.runner.poll(t_s)
+            out = self.runner.poll(t_s, read_feedback=False)
             self._last_poll_s = t_s
             return out
 
     def watchdog(self, stop: threading.Event) -> None:
-        """Poll when the control loop has not for a check period (the loop may be stalled)."""
-        while not self.clock.wait(self.check_s, stop):
-            if not self.watchdog_step(self.clock.now()):
+        """The bridge thread: read feedback as it arrives; poll when the control loop has not for
+        a check period (the loop may be stalled). Sleeps in ``select`` on the port (at most one
+        check period, wall), so a silent Feather still gets its watchdog checks on time."""
+        transport = self.runner.transport
+        while not stop.is_set():
+            transport.wait_readable(self.check_s / self.clock.rate)
+            if stop.is_set() or not self.watchdog_step(self.clock.now()):
                 return
 
     def watchdog_step(self, now: float) -> bool:
-        """One check at ``now``: poll the bridge if nobody did for ``check_s``; False once closed."""
+        """One pass at ``now``: read the feedback waiting, and poll the bridge if nobody did for
+        ``check_s``; False once closed."""
         with self._lock:
             if self.closed:
                 return False
+            self.runner.read_feedback(now)
             if self._last_poll_s is None or now - self._last_poll_s >= self.check_s - 1e-6:
-                self.runner.poll(now)
+                self.runner.poll(now, read_feedback=False)
                 self._last_poll_s = now
                 self.watchdog_polls += 1
             return True
@@ -158,9 +174,9 @@ def _safe(fn, *args) -> dict:
         return {"error": f"{type(exc).__name__}: {exc}"}
 
 
-def _serial(port_cfg, url: str | None, clock: Clock, name: str) -> SerialTransport:
+def _serial(port_cfg, url: str | None, clock: Clock, name: str, **kw) -> SerialTransport:
     return SerialTransport(url or port_cfg.url, port_cfg.baud, reopen_backoff_min_s=port_cfg.reopen_backoff_min_s,
-                           reopen_backoff_max_s=port_cfg.reopen_backoff_max_s, clock=clock.now, name=name)
+                           reopen_backoff_max_s=port_cfg.reopen_backoff_max_s, clock=clock.now, name=name, **kw)
 
 
 def build_devices(cfg: Config, clock: Clock, *, sim: bool, pose_store: PoseStore | None = None,
@@ -191,6 +207,7 @@ def build_devices(cfg: Config, clock: Clock, *, sim: bool, pose_store: PoseStore
         for reader in readers:
             world.consumed[reader.name] = (lambda tr=reader.transport: tr.bytes_in)
     b = cfg.safety.bridge
-    runner = BridgeRunner(Bridge(b), _serial(rc.feather, url("feather"), clock, "feather"), FeatherDecoder(),
-                          on_feedback=inbox.put)
+    # the control thread writes the command line: one non-blocking write, never a wait (BridgeIO)
+    feather = _serial(rc.feather, url("feather"), clock, "feather", drain=False)
+    runner = BridgeRunner(Bridge(b), feather, FeatherDecoder(), on_feedback=inbox.put)
     return Devices(cfg, clock, readers, BridgeIO(runner, clock, b.watchdog_check_s), inbox, ntrip, world)

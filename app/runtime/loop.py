@@ -12,7 +12,12 @@ Each cycle, in this order (nothing here blocks on I/O except the bridge's serial
 4. the mux winner to the bridge (clamps, watchdog) which writes the line;
 5. run bookkeeping (:mod:`app.runtime.runs`): every transition is an event with its reason, every
    completed segment a commit request; the cycle's record goes to the recorder queue;
-6. publish the immutable status snapshot.
+6. publish the immutable status snapshot (serialised later, by its first reader);
+7. under ``rownav serve``, run the cyclic garbage collector if a pass is due, in the slack
+   before the next deadline (:mod:`app.runtime.gcslack`).
+
+Each phase is timed (:mod:`app.runtime.profile`, ``GET /api/debug/loop``): wall time per phase,
+the thread's CPU time, and how late the cycle started.
 
 Any exception inside a cycle is counted and logged, the cycle's command becomes a zero on the
 bridge, and the loop goes on (DESIGN.md "any doubt ends in a zero").
@@ -28,6 +33,7 @@ from queue import Empty, SimpleQueue
 from typing import Any, Callable
 
 from app.runtime.clock import Clock, RateKeeper
+from app.runtime.gcslack import GcSlack
 from app.runtime.profile import CycleProfile, GcPauses
 from app.runtime.runs import RunBook
 from app.runtime.snapshot import Snapshot, datum_block, empty_snapshot, localization_block, make_snapshot, pose_block
@@ -38,6 +44,7 @@ from nav.types import Command
 
 log = logging.getLogger("rownav.loop")
 SLOW_STATUS_WALL_S = 0.5  # devices / recorder / ntrip blocks are refreshed at most this often
+MIN_GC_SLACK = 0.5  # a collector pass only with at least this share of the period left (a full one took ~50 ms)
 
 
 class ActionError(Exception):
@@ -52,7 +59,7 @@ class ActionError(Exception):
 class ControlLoop:
     def __init__(self, cfg: Config, clock: Clock, pipeline: Pipeline, bridge, inbox: SimpleQueue, recorder,
                  *, mode: str, world=None, extra_status: Callable[[float], dict] | None = None,
-                 static_status: dict | None = None):
+                 static_status: dict | None = None, gc_in_slack: bool = False):
         self.cfg = cfg
         self.clock = clock
         self.pipeline = pipeline
@@ -66,6 +73,8 @@ class ControlLoop:
         self.rate = RateKeeper(clock, cfg.control.common.period_s)
         self.profile = CycleProfile()
         self.gc_pauses = GcPauses()
+        # rownav serve: the cyclic collector runs here, after a cycle (app.runtime.gcslack)
+        self.gc_slack = GcSlack(MIN_GC_SLACK * cfg.control.common.period_s / clock.rate) if gc_in_slack else None
         self.actions: SimpleQueue = SimpleQueue()
         self.confirmations: SimpleQueue = SimpleQueue()
         self.runs = RunBook(cfg, pipeline, recorder, world)
@@ -87,6 +96,8 @@ class ControlLoop:
 
     def start(self) -> None:
         self.gc_pauses.install()
+        if self.gc_slack is not None:
+            self.gc_slack.install()
         self._thread = threading.Thread(target=self._run, name="rownav-control", daemon=True)
         self._thread.start()
 
@@ -94,6 +105,8 @@ class ControlLoop:
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout_s)
+        if self.gc_slack is not None:
+            self.gc_slack.uninstall()
         self.gc_pauses.uninstall()
 
     @property
@@ -127,6 +140,8 @@ class ControlLoop:
                     self.bridge.send(0.0, 0.0, t)
                 except Exception:  # noqa: BLE001
                     log.exception("zero command after a failed cycle")
+            if self.gc_slack is not None:
+                self.gc_slack.after_cycle(self.rate.slack_wall_s())
 
     def cycle(self, t: float) -> None:
         prof = self.profile

@@ -58,10 +58,10 @@ def run_public(run: Run) -> dict:
 
 class Runtime:
     def __init__(self, cfg: Config, db_path: str | Path, *, sim: bool = False, sim_rate: float = 1.0,
-                 viewer_port: int | None = None, seed: int | None = None, freeze_gc: bool = False):
+                 viewer_port: int | None = None, seed: int | None = None, tune_gc: bool = False):
         self.cfg = cfg
         self.db_path = Path(db_path)
-        self.freeze_gc = freeze_gc
+        self.tune_gc = tune_gc
         self.sim = bool(sim)
         self.mode = "sim" if self.sim else "hardware"
         self.clock = ScaledClock(sim_rate, max_lead_s=cfg.sim.max_clock_lead_s) if self.sim else MonotonicClock()
@@ -84,7 +84,7 @@ class Runtime:
         if self.sim and self.sim_rate > 1.0:
             # the control period is period/K in wall time: hand the GIL over faster than the 5 ms
             # default so the loop and the device threads are not kept waiting behind each other
-            sys.setswitchinterval(min(sys.getswitchinterval(), 0.001))
+            sys.setswitchinterval(min(sys.getswitchinterval(), cfg.server.gil_switch_interval_s))
         self.engine = make_engine(self.db_path, cfg.server.db_busy_timeout_s)
         self.sessions = session_factory(self.engine)
         pose_store = PoseStore(pose_path(self.db_path)) if self.sim else None
@@ -96,7 +96,8 @@ class Runtime:
         static = {"sim_rate": self.sim_rate, "viewer_port": self.viewer_port or None}
         self.loop = ControlLoop(cfg, self.clock, core.pipeline, self.devices.bridge, self.devices.inbox,
                                 self.recorder, mode=self.mode, world=self.devices.world,
-                                extra_status=self._slow_status, static_status=static)
+                                extra_status=self._slow_status, static_status=static,
+                                gc_in_slack=self.tune_gc)
         holder["loop"] = self.loop
         self._load_interrupted()
         self.recorder.start()
@@ -104,7 +105,7 @@ class Runtime:
         self.loop.start()
         self.started = True
         self._start_viewer()
-        if self.freeze_gc:
+        if self.tune_gc:
             freeze_heap()
 
     def stop(self) -> None:

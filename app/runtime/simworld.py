@@ -41,7 +41,7 @@ from nav.config import Config
 log = logging.getLogger("rownav.simworld")
 _HISTORY = 400  # truth samples kept for interpolation (>= 2 s at the world step)
 STUCK_READER_S = 1.0  # sim s: a reader this far behind no longer holds the clock back
-# ports read by their own device thread (the Feather's is read by the control loop every cycle)
+# ports whose reader paces the clock (the Feather's feedback, read by the bridge thread, does not)
 PACED_PORTS = ("gnss", "imu", "um982")
 
 
