@@ -1,10 +1,15 @@
 """``GET /api/status`` and ``WS /api/ws/status`` (CONTRACT.md Sec. 2).
 
-Both serve the control loop's latest immutable snapshot (:mod:`app.runtime.snapshot`) as the JSON
-text the loop already built: no copy, no lock, no waiting on the loop. The websocket pushes each
-new snapshot at the control rate (one per cycle; a slow client gets the newest, never a backlog).
-Without a running control loop the status says so (``state`` idle, ``localization.valid`` false,
-reason ``control_loop_not_running``) instead of failing.
+Both serve the control loop's latest immutable snapshot (:mod:`app.runtime.snapshot`) as its
+JSON, serialised once per cycle by the first reader and shared: no copy, no lock, no waiting on
+the loop. ``GET /api/status`` is answered on the event loop; only its token lookup goes to a
+worker thread, at most ``_AUTH_THREADS`` at once (why: :func:`_status_viewer`). The websocket
+pushes each new snapshot at the control rate (one per cycle; a slow client gets the newest,
+never a backlog). Without a running control loop the status says so (``state`` idle,
+``localization.valid`` false, reason ``control_loop_not_running``) instead of failing.
+
+``GET /api/debug/loop`` (any token; not in the contract, for ``rownav bench loop``): the loop's
+measured periods, per-phase timings of its cycles and the garbage collector's passes.
 """
 
 from __future__ import annotations
@@ -14,6 +19,7 @@ import sys
 from typing import Any
 
 import anyio
+from anyio.lowlevel import RunVar
 from fastapi import APIRouter, Depends, Query, Request, Response, WebSocket, WebSocketDisconnect
 from pydantic import BaseModel, ConfigDict
 
@@ -25,8 +31,8 @@ router = APIRouter(tags=["status"])
 _OFFLINE = make_snapshot(0, 0.0, {**EMPTY_STATUS, "localization": {
     **EMPTY_STATUS["localization"], "reasons": ["control_loop_not_running"]}})
 _OFFLINE_PERIOD_S = 1.0
-_AUTH_THREADS = 2
-_AUTH_LIMITER: anyio.CapacityLimiter | None = None
+_AUTH_THREADS = 2  # token lookups for GET /api/status at once (SQLite, a few ms each)
+_AUTH_LIMITER: RunVar[anyio.CapacityLimiter] = RunVar("rownav_status_auth_limiter")
 
 
 class StatusOut(BaseModel):
@@ -64,10 +70,13 @@ async def _status_viewer(request: Request) -> Principal:
 
 
 def _auth_limiter() -> anyio.CapacityLimiter:
-    global _AUTH_LIMITER
-    if _AUTH_LIMITER is None:  # created inside the running event loop
-        _AUTH_LIMITER = anyio.CapacityLimiter(_AUTH_THREADS)
-    return _AUTH_LIMITER
+    """One limiter per event loop (as anyio keeps its default one): tests run several loops."""
+    try:
+        return _AUTH_LIMITER.get()
+    except LookupError:
+        limiter = anyio.CapacityLimiter(_AUTH_THREADS)
+        _AUTH_LIMITER.set(limiter)
+        return limiter
 
 
 @router.get("/api/status", response_class=Response, responses={200: {"model": StatusOut}})

@@ -177,3 +177,26 @@ def test_transport_without_drain_never_waits_for_the_bytes_to_leave(monkeypatch)
         assert len(flushes) == expected  # flush() is pyserial's tcdrain on a tty
         assert t.bytes_out == 18 and t.read(64) == b"0.000000,0.000000\n"
         t.close()
+
+
+# ---------------------------------------------------------------- the status routes
+
+
+def test_status_route_keeps_its_auth_and_offline_answers(tmp_path, monkeypatch):
+    from fastapi.testclient import TestClient
+
+    from app.server import create_app
+
+    token = "status-route-token-for-timing-tests"
+    monkeypatch.setenv("ROWNAV_TOKEN", token)
+    app = create_app(Config(), str(tmp_path / "s.db"), web_dir=tmp_path / "web")
+    for _ in range(2):  # two event loops in a row: the token-lookup limiter is per loop
+        with TestClient(app) as c:
+            assert c.get("/api/status").status_code == 401
+            assert c.get("/api/status", headers={"Authorization": "Bearer wrong-token-wrong-token"}).status_code == 401
+            r = c.get("/api/status", headers={"Authorization": f"Bearer {token}"})
+            assert r.status_code == 200 and r.headers["content-type"] == "application/json"
+            assert r.json()["localization"]["reasons"] == ["control_loop_not_running"]
+            d = c.get("/api/debug/loop", headers={"Authorization": f"Bearer {token}"})
+            assert d.status_code == 200 and d.json() == {"running": False, "periods_ms": [], "phases_ms": {}}
+            assert c.get("/api/debug/loop").status_code == 401
