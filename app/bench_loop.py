@@ -13,8 +13,16 @@ give one exact period, so with many clients nearly every cycle of the bench wind
 (the coverage is printed). ``loop.overruns`` before and after gives the deadlines missed during
 the bench, and the server's windowed statistics (``period_ms_p50``/``p99``, ``work_ms_*``) are
 printed as the server reports them. If the server offers ``GET /api/debug/loop`` with a
-``periods_ms`` list, those periods are used instead. Goal (issue 4): p99 within 5 ms of the
-control period (T_c = 0.1 s, Table 2).
+``periods_ms`` list (every period of the rate keeper's window), those periods are used instead,
+and its per-phase cycle timings (``app.runtime.profile``: drain, actions, step, bridge, runs,
+publish; work, CPU, off-CPU, wake-up lateness) and garbage-collector passes are printed too.
+
+Alongside, a bare 10 Hz sleep loop runs in its own process for the same window (``host
+reference``): what this machine gives any periodic program at that moment. On a shared virtual
+machine that is far from exact under this load (a vCPU is descheduled for tens of ms at times),
+so the loop's figures are to be read against it. Besides p50/p99/max, both report how many
+periods were more than 5 ms off (steadier than a p99 of ~200 samples). Goal (issue 4): p99
+within 5 ms of the control period (T_c = 0.1 s, Table 2).
 """
 
 from __future__ import annotations
@@ -163,10 +171,8 @@ def wait_ready(base: str, token: str, proc: subprocess.Popen, timeout_s: float =
 
 # ---------------------------------------------------------------- the host's own jitter
 
-# A bare 10 Hz loop in its own process (no GIL shared with anything, absolute deadlines like the
-# rate keeper): its periods over the same window are what this machine gives any periodic
-# program at that moment. On a shared virtual machine they are far from exact (a vCPU is
-# descheduled by the host for tens of ms at times), so the loop's figures are read against them.
+# The host reference: a 10 Hz loop in its own process (no GIL shared with anything), on absolute
+# deadlines like the rate keeper; prints its periods (ms) as JSON when the window is over.
 _REFERENCE = """
 import json, sys, time
 period, end = float(sys.argv[1]), time.monotonic() + float(sys.argv[2])

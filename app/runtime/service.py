@@ -13,7 +13,6 @@ leaves nothing stored (the row written just before the loop's final check is rem
 
 from __future__ import annotations
 
-import gc
 import logging
 import math
 import sys
@@ -29,6 +28,7 @@ from app.db import make_engine, session_factory
 from app.models import ACTIVE_RUN_STATES, Mission, Run, RunEvent, RunSample
 from app.runtime.clock import MonotonicClock, ScaledClock
 from app.runtime.devices import build_devices
+from app.runtime.gcslack import freeze_heap
 from app.runtime.loop import ActionError, ControlLoop
 from app.runtime.recorder import Recorder, build_provenance
 from app.runtime.simstate import PoseStore, pose_path
@@ -406,22 +406,6 @@ class Runtime:
             return fut.result(timeout=self.cfg.safety.runs.action_timeout_s)
         except FutureTimeout:
             raise RuntimeConflict(503, "the simulated world did not answer in time") from None
-
-
-def freeze_heap() -> None:
-    """Move every object alive now (modules, the app, the runtime) out of the cyclic collector's
-    reach (``gc.freeze``), after one last full collection.
-
-    Why (``rownav bench loop``): a full (generation 2) collection walks the whole heap -- FastAPI,
-    SQLAlchemy, pydantic, numpy/scipy, pyproj, the simulator: 70-100 ms here -- holding the GIL,
-    in whichever thread triggered it, so every such pass stopped the control loop (wake-ups up to
-    100 ms late). These start-up objects live as long as the process; frozen, a full pass scans
-    only what was allocated since, and takes a few ms. Reference counting still frees everything
-    as before; only cycles among frozen objects are never collected (there are none worth it).
-    ``rownav serve`` asks for this; tests, which build many runtimes in one process, do not.
-    """
-    gc.collect()
-    gc.freeze()
 
 
 def _check_command(cfg: Config, v_mps: Any, w_radps: Any) -> None:

@@ -66,6 +66,10 @@ def test_collects_in_the_slack_and_defers_when_the_deadline_is_near(monkeypatch)
     assert fake.enabled is False
     assert g.after_cycle(0.02) is None and g.deferred == 1 and fake.collected == []  # 20 ms left < 50 ms
     assert g.after_cycle(0.09) == 1 and fake.collected == [1] and g.passes == [0, 1, 0]
+    # a loop that is always late: ten passes put off in a row, the eleventh is made anyway
+    results = [g.after_cycle(0.0) for _ in range(gcslack.MAX_DEFERRED + 1)]
+    assert results == [None] * gcslack.MAX_DEFERRED + [1] and fake.collected == [1, 1]
+    assert g.deferred == 1 + gcslack.MAX_DEFERRED
     g.uninstall()
     assert fake.enabled is True
 
