@@ -219,7 +219,7 @@ class Runs(_Section):
     dropout_pause_s: float = Field(10.0, gt=0, description="past this the run is paused")
     approach_limit_m: float = Field(30.0, gt=0, description="first waypoint farther -> 409")
     commit_timeout_s: float = Field(5.0, gt=0, description="wall s a segment commit may stay unconfirmed; then the run pauses")
-    action_timeout_s: float = Field(2.0, gt=0, description="wall s an API call waits for the control loop's answer")
+    action_timeout_s: float = Field(5.0, gt=0, description="wall s an API call waits for the control loop's answer")
 
 
 class Safety(_Section):

@@ -27,6 +27,7 @@ from app.api import mission_store
 from app.db import make_engine, session_factory
 from app.models import ACTIVE_RUN_STATES, Mission, Run, RunEvent, RunSample
 from app.runtime.clock import MonotonicClock, ScaledClock
+from nav.controllers.registry import CONTROLLER_NAMES, make_controller
 from app.runtime.devices import build_devices
 from app.runtime.gcslack import freeze_heap
 from app.runtime.loop import ActionError, ControlLoop
@@ -85,6 +86,10 @@ class Runtime:
             # the control period is period/K in wall time: hand the GIL over faster than the 5 ms
             # default so the loop and the device threads are not kept waiting behind each other
             sys.setswitchinterval(min(sys.getswitchinterval(), cfg.server.gil_switch_interval_s))
+        # Import every controller law now (NMPC pulls in scipy, ~1 s on a loaded Pi): a first
+        # start must not pay for it inside the control thread while the API waits for the answer.
+        for name in CONTROLLER_NAMES:
+            make_controller(name, cfg.control)
         self.engine = make_engine(self.db_path, cfg.server.db_busy_timeout_s)
         self.sessions = session_factory(self.engine)
         pose_store = PoseStore(pose_path(self.db_path)) if self.sim else None
