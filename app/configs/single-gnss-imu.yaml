@@ -65,6 +65,6 @@ safety:
     dropout_pause_s: 10.0
     approach_limit_m: 30.0
     commit_timeout_s: 5.0
-    action_timeout_s: 2.0
+    action_timeout_s: 5.0
 ntrip:
   enabled: false

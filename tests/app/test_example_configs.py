@@ -44,3 +44,10 @@ def test_bad_config_names_the_field(tmp_path):
     bad.write_text("control:\n  common:\n    v_ref_mps: -1\n")
     with pytest.raises(ConfigError, match=r"control\.common\.v_ref_mps"):
         load_config(bad)
+
+
+def test_committed_examples_are_current():
+    from app.configs.generate import render
+
+    for name, text in render().items():
+        assert (CONFIGS / name).read_text() == text, f"{name} is stale: run python -m app.configs.generate"
