@@ -115,32 +115,31 @@ def _finished_file(request: Request, run: Run, name: str) -> FsPath | None:
     return complete_file(FsPath(request.app.state.db_path).parent / "runs" / str(run.id), name)
 
 
+def _log_response(request: Request, session, run_id: int, name: str, media_type: str, render) -> Response:
+    """The run's finalised file when there is one, else ``render(run, engine)`` from the database."""
+    run = _stored(session, run_id)
+    headers = {"Content-Disposition": f'attachment; filename="run-{run_id}{FsPath(name).suffix}"'}
+    path = _finished_file(request, run, name)
+    if path is not None:
+        return FileResponse(path, media_type=media_type, headers=headers)
+    return Response(render(run, request.app.state.engine), media_type=media_type, headers=headers)
+
+
 @router.get("/api/runs/{run_id}/log.csv", response_class=Response, responses={
     200: {"content": {"text/csv": {}}, "description": "the run log (CONTRACT.md Sec. 1 columns first)"},
     **rc.responses(404)})
 def run_log_csv(run_id: RunId, request: Request, session: SessionDep, _user: ViewerDep) -> Response:
-    run = _stored(session, run_id)
-    headers = {"Content-Disposition": f'attachment; filename="run-{run_id}.csv"'}
-    path = _finished_file(request, run, "log.csv")
-    if path is not None:
-        return FileResponse(path, media_type="text/csv", headers=headers)
-    text = render_csv(stored_rows(request.app.state.engine, run_id))
-    return Response(text, media_type="text/csv", headers=headers)
+    return _log_response(request, session, run_id, "log.csv", "text/csv",
+                         lambda run, engine: render_csv(stored_rows(engine, run_id)))
 
 
 @router.get("/api/runs/{run_id}/log.mcap", response_class=Response, responses={
     200: {"content": {"application/octet-stream": {}}, "description": "the run log as MCAP (Foxglove)"},
     **rc.responses(404)})
 def run_log_mcap(run_id: RunId, request: Request, session: SessionDep, _user: ViewerDep) -> Response:
-    run = _stored(session, run_id)
-    headers = {"Content-Disposition": f'attachment; filename="run-{run_id}.mcap"'}
-    path = _finished_file(request, run, "log.mcap")
-    if path is not None:
-        return FileResponse(path, media_type="application/octet-stream", headers=headers)
-    engine = request.app.state.engine
-    data = render_mcap(stored_rows(engine, run_id), stored_events(engine, run_id), run.started_at.timestamp(),
-                       run.provenance, run.metrics)
-    return Response(data, media_type="application/octet-stream", headers=headers)
+    return _log_response(request, session, run_id, "log.mcap", "application/octet-stream",
+                         lambda run, engine: render_mcap(stored_rows(engine, run_id), stored_events(engine, run_id),
+                                                         run.started_at.timestamp(), run.provenance, run.metrics))
 
 
 class EventOut(BaseModel):

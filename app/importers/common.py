@@ -138,31 +138,31 @@ def _blank(value: Any) -> bool:
     return value is None or (isinstance(value, str) and not value.strip())
 
 
+def _checked_number(raw: Any, line: int | None, field: str | None, in_range, range_text: str,
+                    problems: list[Problem]) -> float | None:
+    """``raw`` parsed as a number and checked by ``in_range``; a problem is recorded otherwise."""
+    value = parse_number(raw)
+    if isinstance(value, str):
+        problems.append(Problem(value, line, field))
+        return None
+    if not in_range(value):
+        problems.append(Problem(range_text.format(value=value), line, field))
+        return None
+    return value
+
+
 def _validate_one(p: RawPoint, limits: ImportLimits, problems: list[Problem]) -> Waypoint | None:
-    ok = True
-    lat = parse_number(p.lat)
-    if isinstance(lat, str):
-        problems.append(Problem(lat, p.line, p.lat_field))
-        ok = False
-    elif not -90.0 <= lat <= 90.0:
-        problems.append(Problem(f"latitude {lat!r} outside [-90, 90]", p.line, p.lat_field))
-        ok = False
-    lon = parse_number(p.lon)
-    if isinstance(lon, str):
-        problems.append(Problem(lon, p.line, p.lon_field))
-        ok = False
-    elif not -180.0 <= lon <= 180.0:
-        problems.append(Problem(f"longitude {lon!r} outside [-180, 180]", p.line, p.lon_field))
-        ok = False
+    n_before = len(problems)
+    lat = _checked_number(p.lat, p.line, p.lat_field, lambda v: -90.0 <= v <= 90.0,
+                          "latitude {value!r} outside [-90, 90]", problems)
+    lon = _checked_number(p.lon, p.line, p.lon_field, lambda v: -180.0 <= v <= 180.0,
+                          "longitude {value!r} outside [-180, 180]", problems)
     speed = None
     if not _blank(p.speed):
-        speed = parse_number(p.speed)
-        if isinstance(speed, str):
-            problems.append(Problem(speed, p.line, p.speed_field))
-            ok = False
-        elif not 0.0 < speed <= limits.max_speed_mps:
-            problems.append(Problem(f"speed {speed!r} m/s outside (0, {limits.max_speed_mps}]", p.line, p.speed_field))
-            ok = False
+        vmax = limits.max_speed_mps
+        speed = _checked_number(p.speed, p.line, p.speed_field, lambda v: 0.0 < v <= vmax,
+                                "speed {value!r} m/s outside (0, %s]" % vmax, problems)
+    ok = len(problems) == n_before
     controller = None
     if not _blank(p.controller):
         if not isinstance(p.controller, str) or p.controller.strip().lower() not in limits.controllers:
