@@ -40,6 +40,10 @@ class Pty:
         self.master = master
 
     def vanish(self):
+        # Unplugged: the name goes away with the device (as /dev/serial/by-id does). Keeping the
+        # link would let a reopen land on whatever pty the kernel hands out next under that
+        # number -- another process's (an e2e server's simulated receiver) -- and eat its bytes.
+        self.link.unlink()
         os.close(self.master)
         self.master = None
 
@@ -116,6 +120,9 @@ def test_pty_fed_by_simulator_gives_states_and_recovers(tmp_path, source, lost):
         rig.run(1.0)
         st = rig.state()
         assert not st.valid and st.reasons, st
+        deadline = time.monotonic() + 5.0  # the hang-up is seen on the next read
+        while rig.devices[lost].transport.connected and time.monotonic() < deadline:
+            rig.run(STEP_S)
         assert not rig.devices[lost].transport.connected
 
         rig.ptys[lost].come_back()

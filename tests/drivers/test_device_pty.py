@@ -41,6 +41,10 @@ class Pty:
         self.master = master
 
     def vanish(self):
+        # Unplugged: the name goes away with the device (as /dev/serial/by-id does). Keeping the
+        # link would let a reopen land on whatever pty the kernel hands out next under that
+        # number -- another process's (an e2e server's simulated receiver) -- and eat its bytes.
+        self.link.unlink()
         os.close(self.master)
         self.master = None
 
