@@ -73,6 +73,7 @@ def test_run_controls_are_on_the_first_screen_during_a_run(phone_page, server, a
     resume = page.locator("#btn-resume")
     expect(resume).to_have_text("Resume segment " + str(api.status()["segments_done"] + 1) + " of 16")
     expect(page.locator("#btn-pause")).to_be_hidden()
+    tabs_bottom = _box(page, "#tabs")["b"]  # re-measured: status values may wrap to fewer lines now
     _on_first_screen(page, "#btn-resume", tabs_bottom)
     _on_first_screen(page, "#btn-abort", tabs_bottom)
     assert "primary" in (resume.get_attribute("class") or "")
