@@ -1,7 +1,7 @@
 """The phone layout of the page (issue 5, screenshot polish) against the real ``rownav serve --sim``:
 
 - during a run the big Pause / Resume / Abort buttons are on the first screen of a 360x740 phone,
-  right under the status bar, with the set-up (mission, controller, Start, commissioning) folded
+  right under the status bar (also with its "Localization invalid" line shown), with the set-up (mission, controller, Start, commissioning) folded
   below them; Resume replaces Pause as the primary button while paused, Start is a secondary
   "Start over" inside the folded set-up;
 - the SIMULATION badge covers no status-bar label, the tab labels do not touch, every tab is a
@@ -30,11 +30,18 @@ def _box(page, sel):
     return page.evaluate(BOX, sel)
 
 
-def _on_first_screen(page, sel, top_min):
-    b = _box(page, sel)
+def _on_first_screen(page, sel):
+    """``sel`` lies between the tab bar and the bottom of the screen, both measured in one layout.
+
+    The status bar above the tabs changes height with its values (a "Localization invalid: ..."
+    line appears while the state is stale on a loaded machine), so the tab bar's bottom and the
+    button are read in one ``evaluate``: two reads could straddle a reflow.
+    """
+    tabs, b, scroll_y = page.evaluate(f"sel => [({BOX})('#tabs'), ({BOX})(sel), scrollY]", sel)
     assert b and b["w"] > 0, f"{sel} is not shown"
-    assert page.evaluate("scrollY") == 0, "the page is scrolled"
-    assert top_min <= b["y"] and b["b"] <= page.viewport_size["height"], f"{sel} at {b}, not on the first screen"
+    assert scroll_y == 0, "the page is scrolled"
+    assert tabs["b"] <= b["y"] and b["b"] <= page.viewport_size["height"], \
+        f"{sel} at {b}, not on the first screen (tab bar ends at {tabs['b']})"
     assert b["h"] >= TAP_PX and b["w"] >= TAP_PX, f"{sel} is smaller than a {TAP_PX} px touch target: {b}"
     return b
 
@@ -57,9 +64,8 @@ def test_run_controls_are_on_the_first_screen_during_a_run(phone_page, server, a
     api.post(f"/api/missions/{mission_id}/start", {"controller": "hybrid"})
     page.wait_for_function("['aligning', 'tracking'].includes(document.querySelector('#status-state').dataset.state)",
                            timeout=30_000)
-    tabs_bottom = _box(page, "#tabs")["b"]
-    pause = _on_first_screen(page, "#btn-pause", tabs_bottom)
-    abort = _on_first_screen(page, "#btn-abort", tabs_bottom)
+    pause = _on_first_screen(page, "#btn-pause")
+    abort = _on_first_screen(page, "#btn-abort")
     assert pause["w"] > abort["w"], "Pause is the primary (wider) button"
     # the set-up is folded under the controls: one line, its form and notice not rendered
     assert _box(page, "#run-setup")["y"] > pause["b"]
@@ -73,10 +79,19 @@ def test_run_controls_are_on_the_first_screen_during_a_run(phone_page, server, a
     resume = page.locator("#btn-resume")
     expect(resume).to_have_text("Resume segment " + str(api.status()["segments_done"] + 1) + " of 16")
     expect(page.locator("#btn-pause")).to_be_hidden()
-    tabs_bottom = _box(page, "#tabs")["b"]  # re-measured: status values may wrap to fewer lines now
-    _on_first_screen(page, "#btn-resume", tabs_bottom)
-    _on_first_screen(page, "#btn-abort", tabs_bottom)
+    _on_first_screen(page, "#btn-resume")
+    _on_first_screen(page, "#btn-abort")
     assert "primary" in (resume.get_attribute("class") or "")
+    # the longest status bar: GNSS lost adds the "Localization invalid: ..." line; the buttons stay
+    api.post("/api/sim/faults", {"gnss": "drop"})
+    try:
+        expect(page.locator("#status-reasons")).to_contain_text("Localization invalid", timeout=10_000)
+        _on_first_screen(page, "#btn-resume")
+        _on_first_screen(page, "#btn-abort")
+    finally:
+        api.post("/api/sim/faults", {"gnss": "ok"})
+    api.wait_localized()
+    expect(page.locator("#status-reasons")).to_be_hidden(timeout=10_000)
     # Start is not a second primary button: folded away, and a secondary "start over" when opened
     expect(page.locator("#btn-start")).to_be_hidden()
     page.locator("#run-setup-summary").click()
