@@ -326,6 +326,7 @@ def summarize(cfg: Any, seconds: float, clients: int, before: dict, after: dict,
             "cycles": cycles, "expected_cycles": expected, "observed_periods": len(periods), "overruns": overruns,
             "clock_skipped_s": skipped, "clock_skips": _delta(lb, la, "clock_skips"),
             "server_window": {k: la.get(k) for k in window_keys if k in la},
+            "sched": {"loop": la.get("sched"), "bridge": la.get("bridge_sched")},
         },
         "status": {"requests": lat["n"], "rate_per_s": lat["n"] / load["wall_s"] if load["wall_s"] > 0 else None,
                    "latency_ms": {k: lat[k] for k in ("p50", "p99", "max")}, "errors": load["errors"]},
@@ -358,6 +359,10 @@ def print_report(r: dict) -> None:
           f"{lp['expected_cycles']:.0f} due by the wall clock"
           + (f"; the sim clock skipped {lp['clock_skipped_s']:.2f} s ({lp['clock_skips']} stalls of the world thread)"
              if lp.get("clock_skipped_s") else ""))
+    sch = lp.get("sched") or {}
+    if sch.get("loop"):
+        print(f"  scheduling          control loop {sch['loop']}, bridge {sch.get('bridge') or 'n/a'} "
+              f"(server.loop_rt_priority)")
     w = lp["server_window"]
     if w:
         print(f"  server window       period p50 {_f(w.get('period_ms_p50'))}  p99 {_f(w.get('period_ms_p99'))}  "

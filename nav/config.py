@@ -393,6 +393,9 @@ class Server(_Section):
     run_log_flush_s: float = Field(0.5, gt=0, description="run samples written to the DB and files at least this often (wall s)")
     gil_switch_interval_s: float = Field(0.001, gt=0, le=0.005, description="rownav serve: sys.setswitchinterval; "
                                          "a woken thread (the control loop) waits this long for the GIL a busy one holds")
+    loop_rt_priority: int = Field(10, ge=0, le=99, description="rownav serve: SCHED_FIFO priority of the control-loop "
+                                  "and bridge threads (Linux; needs CAP_SYS_NICE or LimitRTPRIO, else ordinary "
+                                  "scheduling, shown as loop.sched); 0 = ordinary scheduling")
 
 
 class Config(_Section):

@@ -24,6 +24,7 @@ from queue import SimpleQueue
 from typing import Callable
 
 from app.runtime.clock import Clock
+from app.runtime.rtsched import ORDINARY, make_realtime
 from app.runtime.simstate import PoseStore
 from drivers import device as devmod
 from drivers.bridge import Bridge, BridgeRunner
@@ -47,10 +48,12 @@ class BridgeIO:
     at arrival; it also polls the bridge when the loop has not for a check period.
     """
 
-    def __init__(self, runner: BridgeRunner, clock: Clock, check_s: float):
+    def __init__(self, runner: BridgeRunner, clock: Clock, check_s: float, rt_priority: int = 0):
         self.runner = runner
         self.clock = clock
         self.check_s = check_s
+        self.rt_priority = rt_priority  # the bridge thread's SCHED_FIFO priority (the control loop's)
+        self.sched = ORDINARY
         self._lock = threading.Lock()
         self._last_poll_s: float | None = None
         self.watchdog_polls = 0
@@ -70,6 +73,8 @@ class BridgeIO:
         """The bridge thread: read feedback as it arrives; poll when the control loop has not for
         a check period (the loop may be stalled). Sleeps in ``select`` on the port (at most one
         check period, wall), so a silent Feather still gets its watchdog checks on time."""
+        # the loop's priority: it shares the lock with the loop's send (no priority inversion)
+        self.sched = make_realtime(self.rt_priority, "bridge thread")
         transport = self.runner.transport
         while not stop.is_set():
             transport.wait_readable(self.check_s / self.clock.rate)
@@ -210,4 +215,4 @@ def build_devices(cfg: Config, clock: Clock, *, sim: bool, pose_store: PoseStore
     # the control thread writes the command line: one non-blocking write, never a wait (BridgeIO)
     feather = _serial(rc.feather, url("feather"), clock, "feather", drain=False)
     runner = BridgeRunner(Bridge(b), feather, FeatherDecoder(), on_feedback=inbox.put)
-    return Devices(cfg, clock, readers, BridgeIO(runner, clock, b.watchdog_check_s), inbox, ntrip, world)
+    return Devices(cfg, clock, readers, BridgeIO(runner, clock, b.watchdog_check_s, cfg.server.loop_rt_priority), inbox, ntrip, world)

@@ -35,6 +35,7 @@ from typing import Any, Callable
 from app.runtime.clock import Clock, RateKeeper
 from app.runtime.gcslack import GcSlack
 from app.runtime.profile import CycleProfile, GcPauses
+from app.runtime.rtsched import ORDINARY, make_realtime
 from app.runtime.runs import RunBook
 from app.runtime.snapshot import Snapshot, datum_block, empty_snapshot, localization_block, make_snapshot, pose_block
 from drivers.streams import DecodeErrorRecord
@@ -87,6 +88,7 @@ class ControlLoop:
         self._slow_at = 0.0
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        self.sched = ORDINARY  # the control thread's scheduling policy, once it runs (app.runtime.rtsched)
         self.cycle_errors = 0
         self.decode_errors = 0
         self.messages = 0
@@ -126,6 +128,7 @@ class ControlLoop:
     # ------------------------------------------------------------------ the loop
 
     def _run(self) -> None:
+        self.sched = make_realtime(self.cfg.server.loop_rt_priority, "control loop")
         while True:
             t = self.rate.wait(self._stop)
             if t is None:
@@ -229,7 +232,8 @@ class ControlLoop:
             "navigation": None if res is None else {"v": res.v_mps, "w": res.w_radps, "phase": res.phase,
                                                     "controller": res.controller},
             "datum": datum_block(fe),
-            "loop": {**self.rate.stats(), "cycle_errors": self.cycle_errors, "messages": self.messages,
+            "loop": {**self.rate.stats(), "sched": self.sched, "bridge_sched": getattr(self.bridge, "sched", None),
+                     "cycle_errors": self.cycle_errors, "messages": self.messages,
                      "decode_errors": self.decode_errors, "last_error": self.last_error,
                      "clock_skipped_s": getattr(self.clock, "skipped_s", 0.0),
                      "clock_skips": getattr(self.clock, "skips", 0)},

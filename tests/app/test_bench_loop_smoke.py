@@ -7,6 +7,7 @@ import argparse
 import csv
 import io
 import json
+import re
 import math
 
 from app import bench_loop
@@ -58,3 +59,6 @@ def test_smoke_json_keys(capsys):
     assert r["status"]["requests"] > 0 and r["loop"]["observed_periods"] > 0
     assert len(r["uploads"]) == 1 and r["uploads"][0]["status"] == 201
     assert isinstance(r["goal"]["met"], bool)
+    # the server's control and bridge threads report their scheduling (server.loop_rt_priority = 10)
+    for thread in ("loop", "bridge"):
+        assert re.fullmatch(r"SCHED_FIFO:10|SCHED_OTHER \(.+\)", r["loop"]["sched"][thread]), r["loop"]["sched"]
