@@ -9,7 +9,6 @@ simulated receiver, which answers them. Arrival times are simulated seconds.
 
 from __future__ import annotations
 
-import os
 import time
 
 import pytest
@@ -19,45 +18,9 @@ from drivers.device import hwt905_device, rs3_device, um982_device
 from drivers.transport import SerialTransport
 from nav.config import Config
 from nav.localization.factory import make_front_end
+from tests.support.ptys import Pty
 
 STEP_S = 0.05  # simulated time per exchange
-
-
-class Pty:
-    """A pty whose slave path is a stable symlink; ``vanish`` unplugs it, ``come_back`` replugs."""
-
-    def __init__(self, link):
-        self.link, self.master = link, None
-        self.come_back()
-
-    def come_back(self):
-        master, slave = os.openpty()
-        if self.link.is_symlink():
-            self.link.unlink()
-        os.symlink(os.ttyname(slave), self.link)
-        os.close(slave)
-        os.set_blocking(master, False)
-        self.master = master
-
-    def vanish(self):
-        # Unplugged: the name goes away with the device (as /dev/serial/by-id does). Keeping the
-        # link would let a reopen land on whatever pty the kernel hands out next under that
-        # number -- another process's (an e2e server's simulated receiver) -- and eat its bytes.
-        self.link.unlink()
-        os.close(self.master)
-        self.master = None
-
-    def write(self, data):
-        if self.master is not None:
-            os.write(self.master, data)
-
-    def read(self):
-        if self.master is None:
-            return b""
-        try:
-            return os.read(self.master, 65536)
-        except (BlockingIOError, OSError):
-            return b""
 
 
 class Rig:

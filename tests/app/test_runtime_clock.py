@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 
 from app.runtime.clock import RateKeeper, ScaledClock, percentile
+from tests.support.clocks import StepClock
 
 
 class FakeMono:
@@ -13,22 +14,6 @@ class FakeMono:
 
     def __call__(self):
         return self.t
-
-
-class FakeClock:
-    """now() is manual; wait(dt) jumps the time forward by dt (the 'sleep')."""
-
-    rate = 1.0
-
-    def __init__(self):
-        self.t = 0.0
-
-    def now(self):
-        return self.t
-
-    def wait(self, dt, stop=None):
-        self.t += dt
-        return False
 
 
 def test_scaled_clock_runs_rate_times_faster():
@@ -58,7 +43,7 @@ def test_paced_clock_waits_for_the_world_and_then_runs_on_without_jumping():
 
 
 def test_rate_keeper_holds_absolute_deadlines_and_skips_missed_ones():
-    clock = FakeClock()
+    clock = StepClock()
     rk = RateKeeper(clock, 0.1)
     starts = [rk.wait()]  # the first cycle starts at once (t = 0)
     for _ in range(2):

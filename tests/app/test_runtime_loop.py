@@ -17,6 +17,7 @@ from nav.config import Config
 from nav.geo import GeoPoint, SessionDatum
 from nav.pipeline import Pipeline
 from nav.types import State
+from tests.support.clocks import StepClock
 
 NORTH = math.pi / 2
 DATUM = GeoPoint(42.87702, -77.03115, 180.0)
@@ -68,20 +69,6 @@ class FakeRecorder:
         return [args for k, _r, args in self.items if k == kind]
 
 
-class Clock:
-    rate = 1.0
-
-    def __init__(self):
-        self.t = 0.0
-
-    def now(self):
-        return self.t
-
-    def wait(self, dt, stop=None):
-        self.t += dt
-        return False
-
-
 class Rig:
     def __init__(self, cfg: Config = Config()):
         self.fe = FakeFrontEnd()
@@ -90,7 +77,7 @@ class Rig:
         self.rec = FakeRecorder()
         from queue import SimpleQueue
 
-        self.loop = ControlLoop(cfg, Clock(), Pipeline(cfg, self.fe), self.bridge, SimpleQueue(), self.rec, mode="sim")
+        self.loop = ControlLoop(cfg, StepClock(), Pipeline(cfg, self.fe), self.bridge, SimpleQueue(), self.rec, mode="sim")
         self.loop.runs.wall = lambda: self.wall
         self.t = 0.0
         proj = self.fe.datum.projection

@@ -21,6 +21,7 @@ from drivers.bridge import Bridge, BridgeRunner
 from drivers.feather import FeatherDecoder
 from drivers.transport import MockTransport, SerialTransport
 from nav.config import Config
+from tests.support.clocks import StepClock
 
 
 # ---------------------------------------------------------------- GcSlack
@@ -120,20 +121,7 @@ def test_profile_splits_a_cycle_into_phases_and_off_cpu_time(monkeypatch):
 
 
 def test_rate_keeper_reports_its_periods_and_the_slack_to_the_next_deadline():
-    class Fake:
-        rate = 2.0  # simulated seconds per wall second
-
-        def __init__(self):
-            self.t = 0.0
-
-        def now(self):
-            return self.t
-
-        def wait(self, dt, stop=None):
-            self.t += dt
-            return False
-
-    clock = Fake()
+    clock = StepClock(rate=2.0)  # simulated seconds per wall second
     rk = RateKeeper(clock, 0.1)
     rk.wait()  # first cycle at t = 0
     rk.wait()  # second at 0.1: one period of 100 ms

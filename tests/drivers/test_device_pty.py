@@ -4,7 +4,6 @@ after the port vanishes (master closed) and returns (a new pty behind the same n
 
 from __future__ import annotations
 
-import os
 import time
 
 import pytest
@@ -18,48 +17,10 @@ from drivers.streams import DecodeErrorRecord
 from drivers.transport import SerialTransport
 from nav.config import Config
 from nav.messages import FeatherFeedback, Gga, ImuAngle, ImuGyro, UniHeading
+from tests.support.ptys import Pty
 
 DEADLINE_S = 3.0
 BACKOFF_MIN_S = 0.05
-
-
-class Pty:
-    """A pty whose slave is reachable as ``link``; ``vanish()`` / ``come_back()`` replug it."""
-
-    def __init__(self, link):
-        self.link = link
-        self.master = None
-        self.come_back()
-
-    def come_back(self):
-        master, slave = os.openpty()
-        if self.link.is_symlink():
-            self.link.unlink()
-        os.symlink(os.ttyname(slave), self.link)
-        os.close(slave)  # the master keeps the pty alive; the driver opens the slave by name
-        os.set_blocking(master, False)
-        self.master = master
-
-    def vanish(self):
-        # Unplugged: the name goes away with the device (as /dev/serial/by-id does). Keeping the
-        # link would let a reopen land on whatever pty the kernel hands out next under that
-        # number -- another process's (an e2e server's simulated receiver) -- and eat its bytes.
-        self.link.unlink()
-        os.close(self.master)
-        self.master = None
-
-    def write(self, data: bytes):
-        os.write(self.master, data)
-
-    def read(self) -> bytes:
-        try:
-            return os.read(self.master, 65536)
-        except BlockingIOError:
-            return b""
-
-    def close(self):
-        if self.master is not None:
-            self.vanish()
 
 
 def transport(link):
