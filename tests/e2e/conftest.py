@@ -15,6 +15,7 @@ import socket
 import subprocess
 import threading
 import time
+import warnings
 from pathlib import Path
 
 import httpx
@@ -204,10 +205,14 @@ def viewer_token(server) -> str:
 def _start_localized(tmp_path, attempts: int = 3) -> Server:
     """A server whose simulated receivers have produced a valid state.
 
-    Known intermittent fault (open): under a loaded full suite, a fresh ``serve --sim`` now and then
-    stays at localization ``no_state``. Rather than let one such start fail an unrelated scenario,
-    the harness starts a fresh server (new database) and records the stuck start in
-    ``stuck-starts.log`` next to the test's files, so the fault stays visible.
+    A fresh ``serve --sim`` that stayed at localization ``no_state`` was seen in loaded full-suite
+    runs. The cause: the pty tests "unplugged" a device but kept its symlink, so their transport's
+    reopen landed on whatever pty the kernel handed out next under that number -- a concurrent
+    e2e server's simulated receiver -- and ate its bytes (pyserial's "multiple access on port" in
+    the server log). Fixed in those tests (an unplugged pty takes its name with it); none seen in
+    the full-suite runs since. The guard stays: a stuck start is written to ``stuck-starts.log``
+    next to the test's files, reported as a ``StuckStartWarning`` in the session's warnings
+    summary (so it never goes unseen), and a fresh server (new database) is started instead.
     """
     for attempt in range(attempts):
         srv = Server(tmp_path / f"rownav-{attempt}.db").start()
@@ -215,10 +220,16 @@ def _start_localized(tmp_path, attempts: int = 3) -> Server:
             srv.wait(lambda s: s["localization"]["valid"], "valid localization", timeout_s=20.0)
             return srv
         except AssertionError as exc:
-            with open(tmp_path / "stuck-starts.log", "a") as fh:
+            log_path = tmp_path / "stuck-starts.log"
+            with open(log_path, "a") as fh:
                 fh.write(f"attempt {attempt}: {exc}\n{json.dumps(srv.status().get('devices'))}\n{srv.log()}\n")
+            warnings.warn(StuckStartWarning(f"serve --sim start {attempt + 1} stayed unlocalized; see {log_path}"))
             srv.stop()
     raise AssertionError(f"no server reached valid localization in {attempts} starts; see {tmp_path}/stuck-starts.log")
+
+
+class StuckStartWarning(UserWarning):
+    """A fresh simulated server did not localize (see ``_start_localized``)."""
 
 
 @pytest.fixture
