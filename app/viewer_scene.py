@@ -82,7 +82,8 @@ def segment_classes(points: np.ndarray, segments: Any, cfg: Config) -> list[str]
 
     The route's ``segments`` give the classes; they may cover every pair (connector included) or
     only the n - 1 target segments (then the connector is classified from its length). Missing or
-    unknown entries fall back to eq. (hybrid) on the pair's length.
+    unknown entries fall back to eq. (hybrid) on the pair's length. A segment whose mission file
+    names its controller (``controller`` pp / pid / nmpc) is drawn as that law: it drives there.
     """
     n_pairs = max(0, len(points) - 1)
     given = segments if isinstance(segments, (list, tuple)) else []
@@ -91,7 +92,9 @@ def segment_classes(points: np.ndarray, segments: Any, cfg: Config) -> list[str]
     out = []
     for i in range(n_pairs):
         j = i - shift
-        cls = given[j].get("class") if 0 <= j < len(given) and isinstance(given[j], dict) else None
+        seg = given[j] if 0 <= j < len(given) and isinstance(given[j], dict) else {}
+        named = seg.get("controller")
+        cls = named if named in CLASS_COLORS else seg.get("class")
         if cls not in CLASS_COLORS:
             cls = segment_class(float(lengths[i]), cfg.control.hybrid)
         out.append(cls)

@@ -177,6 +177,12 @@ class Follower:
         return None if self._values is None else self._values.run_controller
 
     @property
+    def segment_controllers(self) -> tuple[str | None, ...]:
+        """The mission file's controller per route segment (entry j: segment j, 0 the connector;
+        None: the run's controller); empty before a start."""
+        return () if self._values is None else self._values.controllers
+
+    @property
     def mission_route(self) -> Route | None:
         return self._mission
 

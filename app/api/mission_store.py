@@ -14,7 +14,7 @@ from typing import Any, NamedTuple, Sequence
 from sqlalchemy import func, insert, select
 from sqlmodel import Session
 
-from app.api.schemas import MissionOut, SegmentOut, WaypointOut
+from app.api.schemas import MissionOut, WaypointOut, segments_out
 from app.importers import ParsedMission, Waypoint, segment_lengths_m, to_csv
 from app.models import ACTIVE_RUN_STATES, Mission, Run, Waypoint as WaypointRow, utcnow
 from nav.config import Hybrid
@@ -102,7 +102,9 @@ def load_waypoints(session: Session, mission_id: int) -> list[Waypoint]:
 
 
 def mission_out(mission: Mission, rows: Sequence[WaypointRow], hybrid: Hybrid, notes: Sequence[str] = ()) -> MissionOut:
-    segments = [SegmentOut(length_m=L, class_=segment_class(L, hybrid)) for L in mission.segment_lengths_m]
+    lengths = mission.segment_lengths_m
+    segments = segments_out(lengths, [segment_class(L, hybrid) for L in lengths],
+                            [r.speed for r in rows], [r.controller for r in rows])
     return MissionOut(
         id=mission.id, name=mission.name, created_at=mission.created_at, source_format=mission.source_format,
         source_name=mission.source_name, file_hash=mission.file_hash,

@@ -26,7 +26,7 @@ from starlette.datastructures import UploadFile
 
 from app.api import mission_store as store
 from app.api.deps import ConfigDep, OperatorDep, RuntimeDep, SessionDep, ViewerDep
-from app.api.schemas import MAX_ID, MissionIn, MissionOut, MissionPreview, ProblemOut, SegmentOut, WaypointOut
+from app.api.schemas import MAX_ID, MissionIn, MissionOut, MissionPreview, ProblemOut, WaypointOut, segments_out
 from app.importers import (ImportLimits, MissionFormatError, ParsedMission, RawPoint, parse_mission, segment_infos,
                            to_csv, to_geojson, validate_points)
 from nav.config import Config
@@ -172,7 +172,8 @@ def validate_mission(src: SourceDep, cfg: ConfigDep) -> MissionPreview:
     infos = segment_infos([(w.lat_deg, w.lon_deg) for w in parsed.waypoints], cfg.control.hybrid)
     return MissionPreview(
         valid=True, format=parsed.format, name=_name(src, parsed), waypoints=_waypoints_out(parsed),
-        segments=[SegmentOut(length_m=i.length_m, class_=i.segment_class) for i in infos],
+        segments=segments_out([i.length_m for i in infos], [i.segment_class for i in infos],
+                              [w.speed_mps for w in parsed.waypoints], [w.controller for w in parsed.waypoints]),
         segment_count=len(infos), length_m=sum(i.length_m for i in infos), notes=list(parsed.notes))
 
 

@@ -21,11 +21,23 @@ class WaypointOut(BaseModel):
 
 
 class SegmentOut(BaseModel):
-    """Target segment i -> i+1: its length and eq. (hybrid) class."""
+    """Target segment i -> i+1: its length and eq. (hybrid) class, and the mission file's values
+    for it (those of waypoint i+1, the one it ends at; see ``nav.segment_values``)."""
 
     model_config = ConfigDict(populate_by_name=True)
     length_m: float
     class_: Literal["nmpc", "pp", "pid"] = Field(alias="class")
+    controller: ControllerName | None = Field(  # type: ignore[valid-type]
+        None, description="set in the mission file for this segment: it replaces the run's controller here "
+                          "(hybrid: the class decides); null: the run's controller")
+    speed: float | None = Field(None, description="m/s, set in the mission file: replaces v_ref on this segment")
+
+
+def segments_out(lengths_m, classes, speeds, controllers) -> list[SegmentOut]:
+    """Target segments from their lengths and classes and the per-waypoint values w1..wn (the
+    values of w_{i+1} go with target segment i, 1-based)."""
+    return [SegmentOut(length_m=L, class_=c, speed=speeds[i + 1], controller=controllers[i + 1])
+            for i, (L, c) in enumerate(zip(lengths_m, classes))]
 
 
 class ProblemOut(BaseModel):

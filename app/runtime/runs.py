@@ -259,9 +259,11 @@ class RunBook:
         if mr is not None and c.route_src is not mr:
             c.route_src = mr
             hybrid = self.cfg.control.hybrid
+            named = self.follower.segment_controllers
             c.route = {"run_id": c.run_id, "points": [list(p) for p in mr.points],
-                       "segments": [{"length_m": sg.length_m, "class": segment_class(sg.length_m, hybrid)}
-                                    for sg in mr.segments]}
+                       "segments": [{"length_m": sg.length_m, "class": segment_class(sg.length_m, hybrid),
+                                     "controller": named[j] if j < len(named) else None}
+                                    for j, sg in enumerate(mr.segments)]}
         self._check_commits(c, t_s)
         if c.state in TERMINAL:
             self._end(c, c.state)

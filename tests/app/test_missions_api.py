@@ -275,3 +275,17 @@ def test_real_server_end_to_end(tmp_path):
         out, _ = proc.communicate(timeout=10)
     assert "operator token: the value of ROWNAV_TOKEN" in out
     assert json.dumps(TOKEN) not in out
+
+
+def test_segments_carry_the_file_values_of_the_waypoint_they_end_at(client):
+    # w1 -> w2 (40 m north, pid class) ends at w2: speed 0.6, PP; w2 -> w3 (5.6 m east) ends at w3: none.
+    # w1's own values govern the connector from wherever the robot starts, not a target segment.
+    csv = b"lat,lon,speed,controller\n42.87702,-77.03115,0.9,nmpc\n42.87738,-77.03115,0.6,PP\n42.87738,-77.03108,,\n"
+    preview = upload(client, csv, path="/api/missions/validate").json()
+    stored = upload(client, csv).json()
+    for m in (preview, stored):
+        segs = m["segments"]
+        assert [s["class"] for s in segs] == ["pid", "pp"]  # the class stays the length's (eq. hybrid)
+        assert [(s["controller"], s["speed"]) for s in segs] == [("pp", 0.6), (None, None)]
+    again = client.get(f"/api/missions/{stored['id']}").json()
+    assert again["segments"] == stored["segments"]

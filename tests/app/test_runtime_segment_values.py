@@ -146,6 +146,9 @@ def test_mission_speed_and_controller_columns_drive_the_run_and_survive_a_restar
         run_id = r.json()["id"]
         st = wait_status(c, lambda s: s["state"] == "tracking" and s["segment_index"] == 0)
         assert st["navigation"]["controller"] == "pp"  # the connector: w1's cells are empty
+        # the 3-D view's route: connector + 2 target segments, each with the file's controller for it
+        route = c.app.state.runtime.viewer_snapshot()["route"]
+        assert [sg["controller"] for sg in route["segments"]] == [None, "pid", None]
         fe.pose = (0.0, 5.0, NORTH)
         st = wait_status(c, mid_segment_1_pid)
         assert st["command"]["source"] == "navigation"

@@ -96,6 +96,16 @@ def test_segment_classes_given_shifted_or_computed():
     assert segment_classes(pts, bad, CFG)[3] == "pid"
 
 
+
+def test_a_segment_whose_file_names_its_controller_is_drawn_as_that_law():
+    pts = np.array(ROUTE["points"])
+    named = [dict(s) for s in ROUTE["segments"]]
+    named[3]["controller"] = "pp"      # the 30 m row: PP drives it, not the class's PID
+    named[2]["controller"] = "hybrid"  # hybrid: the class decides (pp for 8 m)
+    named[1]["controller"] = None
+    assert segment_classes(pts, named, CFG) == ["nmpc", "nmpc", "pp", "pp"]
+
+
 # ---------------------------------------------------------------- the scene, driven directly
 
 

@@ -50,3 +50,26 @@ def test_bad_latitude_on_line_4_is_refused_naming_the_line(page, server, api, he
     expect(page.locator("#save-mission")).to_be_disabled()
     expect(page.locator("#reason-save")).to_be_visible()
     assert len(api.get("/api/missions")) == before, "a rejected file must store nothing"
+
+
+def test_a_segment_whose_file_names_its_controller_previews_as_that_law(page, server, api, helpers, tmp_path):
+    # w1 -> w2: 40 m north (class PID), but the file gives PP for it (w2's cell); w2 -> w3: 5.6 m (PP)
+    route = tmp_path / "override.csv"
+    route.write_text("lat,lon,speed,controller\n42.87702,-77.03115,,\n42.87738,-77.03115,0.6,pp\n"
+                     "42.87738,-77.03108,,\n")
+    _open_missions(page, server, helpers)
+    before = len(api.get("/api/missions"))
+    page.locator("#mission-file").set_input_files(str(route))
+    expect(page.locator("#preview-summary")).to_contain_text("Valid: 3 waypoints, 2 segments")
+    cells = page.locator("#preview-segments td[data-class]")
+    expect(cells).to_have_count(2)
+    expect(cells.nth(0)).to_have_attribute("data-class", "pp")
+    expect(cells.nth(0)).to_have_attribute("data-from-file", "1")
+    expect(cells.nth(0)).to_contain_text("PP · set in file")
+    expect(cells.nth(1)).to_have_attribute("data-class", "pp")
+    assert cells.nth(1).get_attribute("data-from-file") is None
+    legend = page.locator("#preview-legend")
+    expect(legend).to_contain_text("PP segment (set in the mission file)")
+    expect(legend).to_contain_text("PP segment (medium)")
+    expect(legend).not_to_contain_text("PID")
+    assert len(api.get("/api/missions")) == before

@@ -3,7 +3,7 @@
 
 import { api, describeDetail } from "./api.js";
 import { $, h, gate, toast, busy, confirmDialog } from "./ui.js";
-import { drawPlanar, missionLayers, classLegend, legend, swatch, CLASS_STYLE } from "./plot.js";
+import { drawPlanar, missionLayers, classLegend, legend, swatch, segmentLaw, CLASS_STYLE } from "./plot.js";
 
 let preview = null; // last validation answer for the chosen file, or null
 
@@ -89,7 +89,7 @@ function renderPreview(p) {
     e.message || "invalid")));
   const n = p.segments.length;
   const counts = {};
-  for (const s of p.segments) counts[s.class] = (counts[s.class] || 0) + 1;
+  for (const s of p.segments) { const { law } = segmentLaw(s); counts[law] = (counts[law] || 0) + 1; }
   const parts = Object.entries(counts).map(([c, k]) => `${k} ${c.toUpperCase()}`);
   $("#preview-summary").textContent = p.errors.length
     ? `Not valid: ${p.errors.length} error${p.errors.length > 1 ? "s" : ""}. Nothing was stored.`
@@ -98,16 +98,18 @@ function renderPreview(p) {
   $("#preview-notes").replaceChildren(...(p.notes || []).map((n) => h("li", {}, n)));
   $("#preview-segments").replaceChildren(...p.segments.map((s, i) => h("tr", {},
     h("td", {}, String(i + 1)), h("td", {}, Number.isFinite(s.length_m) ? s.length_m.toFixed(2) : "—"),
-    classCell(s.class))));
+    classCell(s))));
   $("#preview-table").hidden = !p.segments.length;
   drawPreview(p);
 }
 
 /** The class cell: the same line sample as the map and the legend, then the class name in ink
  *  (the class colours are too light for small text on white). */
-function classCell(cls) {
-  const style = CLASS_STYLE[cls] || CLASS_STYLE.other;
-  return h("td", { "data-class": cls || "other" }, swatch(style, 28), " ", String(cls || "—").toUpperCase());
+function classCell(seg) {
+  const { law, fromFile } = segmentLaw(seg);
+  const style = CLASS_STYLE[law] || CLASS_STYLE.other;
+  return h("td", { "data-class": law, "data-from-file": fromFile ? "1" : null }, swatch(style, 28), " ",
+    law === "other" ? "—" : law.toUpperCase(), fromFile ? h("span", { class: "muted" }, " · set in file") : null);
 }
 
 function drawPreview(p) {

@@ -17,6 +17,15 @@ export const CLASS_STYLE = {
   nmpc: { color: "#e8590c", width: 4, dash: [0.5, 8], cap: "round", label: "NMPC segment (short / turn)", short: "NMPC" },
   other: { color: "#868e96", width: 3, dash: [6, 4], cap: "butt", label: "segment", short: "—" },
 };
+/** The law that drives a segment under the hybrid: the mission file's `controller` for it when
+ *  it names one of the three laws (it replaces the run's controller there), else the segment's
+ *  class (eq. hybrid). `fromFile` says which. */
+export function segmentLaw(seg) {
+  const named = seg && typeof seg.controller === "string" ? seg.controller.toLowerCase() : null;
+  if (named && named !== "hybrid" && CLASS_STYLE[named]) return { law: named, fromFile: true };
+  return { law: seg && CLASS_STYLE[seg.class] ? seg.class : "other", fromFile: false };
+}
+
 /** The 3-D view's trail colour (app/viewer_scene.py TRAIL_COLOR (174, 62, 201)): a driven path. */
 export const TRAIL_COLOR = "#ae3ec9";
 export const ROBOT_COLOR = "#6a1b9a";   // the robot marker (arrow), darker than the trail
@@ -174,8 +183,8 @@ export function missionLayers(waypoints, segments = []) {
   const pts = waypoints.map((p) => toLocal(p.lat, p.lon));
   const layers = [];
   for (let i = 0; i + 1 < pts.length; i++) {
-    const cls = segments[i] && CLASS_STYLE[segments[i].class] ? segments[i].class : "other";
-    layers.push({ ...CLASS_STYLE[cls], points: [pts[i], pts[i + 1]], cls });
+    const { law } = segmentLaw(segments[i]);
+    layers.push({ ...CLASS_STYLE[law], points: [pts[i], pts[i + 1]], cls: law });
   }
   const markers = [{ x: pts[0][0], y: pts[0][1], shape: "start", color: START_COLOR, label: "start" }];
   if (pts.length > 1) {
@@ -186,10 +195,16 @@ export function missionLayers(waypoints, segments = []) {
   return { layers, markers, toLocal };
 }
 
-/** Legend entries for the classes present in a mission. */
+/** Legend entries for the laws present in a mission: by class, and "set in the mission file"
+ *  for segments whose file names their controller. */
 export function classLegend(segments = []) {
-  const seen = new Set(segments.map((s) => (CLASS_STYLE[s.class] ? s.class : "other")));
-  return ["pid", "pp", "nmpc", "other"].filter((c) => seen.has(c)).map((c) => CLASS_STYLE[c]);
+  const seen = new Set(segments.map((s) => { const { law, fromFile } = segmentLaw(s); return fromFile ? `${law}:file` : law; }));
+  const out = [];
+  for (const c of ["pid", "pp", "nmpc", "other"]) {
+    if (seen.has(c)) out.push(CLASS_STYLE[c]);
+    if (seen.has(`${c}:file`)) out.push({ ...CLASS_STYLE[c], label: `${CLASS_STYLE[c].short} segment (set in the mission file)` });
+  }
+  return out;
 }
 
 /** e_y (cm) along the route (m) with uPlot; replaces any chart already in `el`. */
