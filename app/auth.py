@@ -1,9 +1,17 @@
-"""Bearer-token authentication (CONTRACT.md Sec. 2): roles, hashing, login rate limit.
+"""Bearer-token authentication (CONTRACT.md Sec. 2): roles, hashing, login sessions, rate limit.
 
 - Roles: a **viewer** watches (every GET, the status websocket); an **operator** may also move
   the robot or change data (every other method, teleop). ``require_viewer`` /
   ``require_operator`` are the FastAPI dependencies; ``ws_require_viewer`` /
   ``ws_require_operator`` the websocket ones (``?token=``, the header, or the login cookie).
+- Login sessions: the browser logs in with a token and gets a cookie holding a *session secret*
+  (``secrets.token_urlsafe(32)``, stored only as its sha256 in ``login_sessions``), never the
+  token. The header and ``?token=`` accept tokens only; the cookie accepts session secrets only.
+  A session is valid while its row exists, has not expired (``server.session_cookie_max_age_s``
+  after login) and its token still exists; it acts with the token's *current* role and label.
+  Logout deletes the row, so a copied cookie dies with it; revoking a token, or a change of
+  ``ROWNAV_TOKEN`` (the env token's hash replaced or removed), deletes that token's sessions.
+  Expired rows are purged at each login.
 - Tokens are ``secrets.token_urlsafe(32)`` (256 random bits) and stored only as their sha256.
   A slow salted KDF exists to protect *guessable* passwords; a 256-bit random token cannot be
   guessed or found in a precomputed table, so one unsalted sha256 is as strong and lets the
@@ -12,7 +20,8 @@
 - Failed attempts (a wrong token at login, in the header or in ``?token=``) are counted per
   client address; past ``server.login_max_failures`` within ``server.login_window_s`` every
   attempt from that address gets 429 with ``Retry-After`` *before* the token is checked, so a
-  blocked client learns nothing. A stale login cookie does not count (the page just re-logs in).
+  blocked client learns nothing. A stale, unknown or expired login cookie does not count (the
+  page just re-logs in; the secret is 256 random bits, so the cookie is no guessing channel).
 """
 
 from __future__ import annotations
@@ -25,21 +34,23 @@ import threading
 import time
 from collections import deque
 from dataclasses import dataclass
-from datetime import timedelta
+from datetime import datetime, timedelta
 from typing import Callable, Literal
 
 from fastapi import HTTPException, Request, WebSocket, WebSocketException, status
-from sqlalchemy import func, select
+from sqlalchemy import delete, func, select
 from sqlalchemy.orm import Session, sessionmaker
 
-from app.models import Token, utcnow
+from app.models import LoginSession, Token, utcnow
 
 Role = Literal["viewer", "operator"]
 COOKIE_NAME = "rownav_session"
 ENV_VAR = "ROWNAV_TOKEN"
 ENV_LABEL = "from ROWNAV_TOKEN"
 INITIAL_LABEL = "generated at first start"
-_LAST_USED_RESOLUTION = timedelta(seconds=60)  # at most one last_used write per token a minute
+_LAST_USED_RESOLUTION = timedelta(seconds=60)  # at most one last_used write per token/session a minute
+CLIENT_CHARS = 100  # login_sessions.client
+USER_AGENT_CHARS = 200  # login_sessions.user_agent
 _LOOPBACK = {"127.0.0.1", "::1", "localhost"}
 WS_POLICY_VIOLATION = 1008
 
@@ -58,6 +69,7 @@ class Principal:
     role: Role
     label: str
     via: Literal["header", "cookie", "query"]
+    session_id: int | None = None  # the login session (via == "cookie" only)
 
     @property
     def is_operator(self) -> bool:
@@ -74,7 +86,7 @@ def ensure_operator_token(sessions: sessionmaker[Session], env_token: str | None
 
     ``ROWNAV_TOKEN`` set: its hash is the one env-sourced operator token (replaced when the
     variable changes). Unset: a previous env token is removed, and when no operator token remains
-    one is generated.
+    one is generated. Replacing or removing the env token's hash deletes its login sessions.
     """
     env_token = (env_token or "").strip() or None
     if env_token is not None and len(env_token) < min_chars:
@@ -90,13 +102,17 @@ def ensure_operator_token(sessions: sessionmaker[Session], env_token: str | None
             if clash is not None and clash is not env_row:
                 clash.role = "operator"
                 if env_row is not None:
+                    delete_token_sessions(s, env_row.id)
                     s.delete(env_row)
             elif env_row is None:
                 s.add(Token(hash=digest, role="operator", label=ENV_LABEL))
             else:
+                if env_row.hash != digest:  # a new secret: logins made with the old one end
+                    delete_token_sessions(s, env_row.id)
                 env_row.hash, env_row.role = digest, "operator"
             return None
         if env_row is not None:
+            delete_token_sessions(s, env_row.id)
             s.delete(env_row)
             s.flush()
         operators = s.scalar(select(func.count()).select_from(Token).where(Token.role == "operator"))
@@ -127,6 +143,68 @@ def lookup(sessions: sessionmaker[Session], token: str) -> Token | None:
             row.last_used = now
             s.commit()
         return row
+
+
+# ---------------------------------------------------------------- login sessions
+
+
+def delete_token_sessions(s: Session, token_id: int | None) -> int:
+    """Delete every login session made with ``token_id`` inside ``s``'s transaction; the count.
+
+    Explicit, so revocation does not depend on ``PRAGMA foreign_keys`` (ON DELETE CASCADE).
+    """
+    if token_id is None:
+        return 0
+    return s.execute(delete(LoginSession).where(LoginSession.token_id == token_id)).rowcount
+
+
+def create_login_session(sessions: sessionmaker[Session], token_id: int, lifetime_s: float, client: str,
+                         user_agent: str, replaces: str | None = None) -> tuple[LoginSession, str]:
+    """A new session for ``token_id`` and its secret (the cookie value; only its hash is stored).
+
+    Purges expired sessions, and the session whose secret is ``replaces`` (the browser's previous
+    cookie, overwritten by this login), in the same transaction.
+    """
+    secret = secrets.token_urlsafe(32)
+    now = utcnow()
+    with sessions() as s, s.begin():
+        s.execute(delete(LoginSession).where(LoginSession.expires_at <= now))
+        if replaces:
+            s.execute(delete(LoginSession).where(LoginSession.hash == hash_token(replaces)))
+        row = LoginSession(hash=hash_token(secret), token_id=token_id, created_at=now,
+                           expires_at=now + timedelta(seconds=lifetime_s),
+                           client=client[:CLIENT_CHARS], user_agent=user_agent[:USER_AGENT_CHARS])
+        s.add(row)
+    return row, secret
+
+
+def lookup_login_session(sessions: sessionmaker[Session], secret: str,
+                         now: datetime | None = None) -> tuple[LoginSession, Token] | None:
+    """The session and its token for a cookie secret (throttled ``last_used`` on both), or None
+    when the secret is unknown, the session expired or its token is gone."""
+    now = now or utcnow()
+    with sessions() as s:
+        found = s.execute(select(LoginSession, Token).join(Token, Token.id == LoginSession.token_id)
+                          .where(LoginSession.hash == hash_token(secret))).first()
+        if found is None:
+            return None
+        row, token = found
+        if row.expires_at <= now:
+            return None
+        dirty = False
+        for used in (row, token):  # the token list's last_used also counts its browser logins
+            if used.last_used is None or now - used.last_used > _LAST_USED_RESOLUTION:
+                used.last_used = now
+                dirty = True
+        if dirty:
+            s.commit()
+        return row, token
+
+
+def end_login_session(sessions: sessionmaker[Session], secret: str) -> bool:
+    """Delete the session whose secret is ``secret`` (logout); True when there was one."""
+    with sessions() as s, s.begin():
+        return bool(s.execute(delete(LoginSession).where(LoginSession.hash == hash_token(secret))).rowcount)
 
 
 # ---------------------------------------------------------------- rate limit
@@ -198,17 +276,21 @@ def _authenticate(conn: Request | WebSocket, allow_query: bool) -> Principal | s
     if token is None and allow_query:
         token, via = conn.query_params.get("token") or None, "query"
     if token is None:
-        token, via = conn.cookies.get(COOKIE_NAME) or None, "cookie"
-    if token is None:
-        return "missing bearer token (Authorization: Bearer <token>) or login cookie"
+        secret = conn.cookies.get(COOKIE_NAME) or None
+        if secret is None:
+            return "missing bearer token (Authorization: Bearer <token>) or login cookie"
+        # a session secret, never a token; not counted as a failure (see the module docstring)
+        found = lookup_login_session(state.sessions, secret)
+        if found is None:
+            return "login session expired or ended; log in again"
+        session, row = found
+        return Principal(row.id, row.role, row.label, "cookie", session.id)  # type: ignore[arg-type]
     key = client_key(conn)
-    counted = via != "cookie"
-    if counted and (retry := limiter.retry_after_s(key)) is not None:
+    if (retry := limiter.retry_after_s(key)) is not None:
         raise too_many(retry)
     row = lookup(state.sessions, token)
     if row is None:
-        if counted:
-            limiter.record_failure(key)
+        limiter.record_failure(key)
         return "invalid or revoked token"
     return Principal(row.id, row.role, row.label, via)  # type: ignore[arg-type]
 

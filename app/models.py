@@ -12,6 +12,8 @@ checks that these classes and the migrated database agree. Tables:
   diagnostics; written in batches by :func:`app.db.insert_run_samples`.
 - ``datum``: the session datum each time one is set.
 - ``tokens``: API bearer tokens, **sha256 hashes only** (see :mod:`app.auth`).
+- ``login_sessions``: browser logins made with a token; the cookie's secret is stored as its
+  sha256 only, and a session dies with its token (see :mod:`app.auth`).
 
 Times are timezone-aware UTC datetimes (stored naive-UTC by :class:`UTCDateTime`).
 """
@@ -193,6 +195,27 @@ class Token(SQLModel, table=True):
     label: str = Field(default="", max_length=200)
     created_at: datetime = _utc_field()
     last_used: datetime | None = _utc_field(nullable=True)
+
+
+class LoginSession(SQLModel, table=True):
+    """One browser login (``POST /api/auth/login``), added by migration 0003.
+
+    The cookie carries a random secret, never the token; deleting this row (logout, revocation,
+    ``DELETE /api/auth/sessions/{id}``) makes every copy of that cookie worthless.
+    """
+
+    __tablename__ = "login_sessions"
+    __table_args__ = {"sqlite_autoincrement": True}  # ids in the API are never reused
+
+    id: int | None = Field(default=None, primary_key=True)
+    hash: str = Field(max_length=64, unique=True, index=True, description="sha256 hex of the cookie secret")
+    token_id: int = Field(foreign_key="tokens.id", ondelete="CASCADE", index=True,
+                          description="the token the login was made with")
+    created_at: datetime = _utc_field()
+    expires_at: datetime = Field(sa_type=UTCDateTime, nullable=False)
+    last_used: datetime | None = _utc_field(nullable=True)
+    client: str = Field(default="", max_length=100, description="client address at login")
+    user_agent: str = Field(default="", max_length=200, description="User-Agent at login (first 200 chars)")
 
 
 class CommissioningCheck(SQLModel, table=True):

@@ -2,6 +2,7 @@
 
 The plaintext of a new token appears once, in the 201 answer; only its sha256 is stored.
 Revoking the last operator token is refused (409): nobody could administer the robot any more.
+Revoking a token also ends every browser login session made with it.
 """
 
 from __future__ import annotations
@@ -67,5 +68,6 @@ def revoke_token(token_id: Annotated[int, Path(ge=1, le=MAX_ID)], session: Sessi
         operators = session.scalar(select(func.count()).select_from(Token).where(Token.role == "operator"))
         if operators <= 1:
             raise HTTPException(status.HTTP_409_CONFLICT, detail="refusing to revoke the last operator token")
+    auth.delete_token_sessions(session, row.id)  # its browser logins end with it
     session.delete(row)
     session.commit()
