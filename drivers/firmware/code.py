@@ -4,7 +4,8 @@
 # Serial: the USB CDC console (host port .../usb-Adafruit_Feather_M4_CAN-if00, 115200 is
 # nominal on USB). If boot.py enables the second CDC channel (usb_cdc.enable(data=True)), that
 # data port is used instead and the console is left to the REPL; point receivers.feather.url at it.
-# CAN: 250 kbit/s Amiga bus; RPDO1 to the dashboard (0x20E) at 20 Hz, TPDO1 (0x18E) listened to.
+# CAN: 250 kbit/s Amiga bus; RPDO1 to the dashboard (0x20E) at 20 Hz, TPDO1 (0x18E) listened to,
+# the farm-ng heartbeat on 0x700 | node id (/node_id.txt, default 0x42) every second.
 # The logic (parsing, clamps, watchdog, CAN payloads) lives in rownav_fw.py and is tested on the
 # host (tests/drivers/test_firmware.py) with stand-ins for canio, usb_cdc, board, digitalio.
 
@@ -13,6 +14,7 @@ import time
 import board
 import canio
 import digitalio
+import microcontroller
 import supervisor
 import usb_cdc
 
@@ -52,6 +54,23 @@ def can_bus():
     return can, listener
 
 
+def node_id():
+    # farm-ng's convention: /node_id.txt on the CIRCUITPY drive ("0x42"), else 0x42.
+    try:
+        with open("/node_id.txt", "rt") as f:
+            return rownav_fw.parse_node_id(f.read()), None
+    except OSError:
+        return rownav_fw.DEFAULT_NODE_ID, None
+    except ValueError as exc:
+        return rownav_fw.DEFAULT_NODE_ID, "err,/node_id.txt: %s; using 0x%x" % (exc, rownav_fw.DEFAULT_NODE_ID)
+
+
+def serial_number():
+    # three bytes of the chip's unique id for the heartbeat (farm-ng uses its own NVM serial)
+    uid = getattr(getattr(microcontroller, "cpu", None), "uid", None)
+    return bytes(uid[-3:]) if uid else b""
+
+
 def status_led():
     # The red LED (D13) is lit while a fresh command is driving; dark while the watchdog holds zero.
     if not hasattr(board, "LED"):
@@ -78,8 +97,9 @@ def main(clock_ms=now_ms, iterations=None):
     port = serial_port()
     can, listener = can_bus()
     led = status_led()
-    fw = rownav_fw.Firmware(clock_ms())
-    write_lines(port, ["log,rownav feather firmware ready"])
+    nid, problem = node_id()
+    fw = rownav_fw.Firmware(clock_ms(), node_id=nid, serial=serial_number())
+    write_lines(port, ([problem] if problem else []) + ["log,rownav feather firmware ready, node 0x%x" % nid])
     count = 0
     while iterations is None or count < iterations:
         count += 1

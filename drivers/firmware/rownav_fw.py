@@ -17,7 +17,12 @@
 #   speed mm/s, angular rate mrad/s, both truncated toward zero and clamped to int16) every
 #   50 ms (20 Hz), zeros included;
 # - dashboard TPDO1 (id 0x18E, same layout) -> feedback line "fb,<STATE>,<v>,<w>\r\n"; while the
-#   dashboard is not AUTO_ACTIVE the command is zeroed (the next valid line sets it again).
+#   dashboard is not AUTO_ACTIVE the command is zeroed (the next valid line sets it again);
+# - the farm-ng heartbeat every 1 s on 0x700 | node_id (notes 8.4: the reference firmware runs in
+#   farm-ng's MainLoop, which sends it; node_id from /node_id.txt, default 0x42). Its payload is
+#   farm-ng's FarmngHeartbeat "<BI3s": node state (BOOTUP 0x00 in the first beat, OPERATIONAL
+#   0x05 after: this firmware runs its loop from boot), uptime ticks in ms (uint32, wrapping) and
+#   three serial-number bytes.
 #
 # Time is integer milliseconds: CircuitPython floats have a 22-bit mantissa, so a float
 # time.monotonic() loses millisecond resolution after a few hours of uptime.
@@ -33,6 +38,11 @@ MAX_LINE_CHARS = 128
 RPDO1_ID = 0x200 | 0x0E  # dashboard node 0x0E, command to the dashboard
 TPDO1_ID = 0x180 | 0x0E  # dashboard state and measured speeds
 STATE_AUTO_ACTIVE = 5
+HEARTBEAT_COB_ID = 0x700
+HEARTBEAT_PERIOD_MS = 1000
+DEFAULT_NODE_ID = 0x42  # farm-ng MainLoop's default when /node_id.txt is missing
+NODE_BOOTUP = 0x00
+NODE_OPERATIONAL = 0x05
 STATE_NAMES = ("BOOT", "MANUAL_READY", "MANUAL_ACTIVE", "CC_ACTIVE", "AUTO_READY", "AUTO_ACTIVE", "ESTOPPED")
 INT16_MIN = -32768
 INT16_MAX = 32767
@@ -107,11 +117,29 @@ def parse_command(line):
     return clamp(v, V_CLAMP_MPS), clamp(w, W_CLAMP_RADPS)
 
 
+def pack_heartbeat(node_state, ticks_ms, serial):
+    """farm-ng's heartbeat payload "<BI3s" (8 bytes): node state, uptime ms (uint32), serial[:3]."""
+    serial = bytes(serial[:3])
+    return struct.pack("<BI3s", node_state, ticks_ms & 0xFFFFFFFF, serial + b"\x00" * (3 - len(serial)))
+
+
+def parse_node_id(text):
+    """The node id in /node_id.txt ("0x42", "66"): an int in 1..0x7F (11-bit CAN ids), else ValueError."""
+    node_id = int(text.strip(), 0)
+    if not 1 <= node_id <= 0x7F:
+        raise ValueError("node id %r outside 1..0x7F" % text.strip())
+    return node_id
+
+
 class Firmware:
     """The board's state machine, driven by integer milliseconds. Returns lines to print and
     CAN frames to send; the hardware glue (code.py) moves them."""
 
-    def __init__(self, now_ms):
+    def __init__(self, now_ms, node_id=DEFAULT_NODE_ID, serial=b""):
+        self.node_id = node_id
+        self.serial = bytes(serial[:3])
+        self.node_state = NODE_BOOTUP
+        self.next_beat_ms = now_ms  # the first heartbeat goes out with the first update, as MainLoop's
         self.v_mps = 0.0
         self.w_radps = 0.0
         self.last_valid_ms = None  # None: no valid command yet -> zero (watchdog "tripped")
@@ -170,7 +198,7 @@ class Firmware:
     # ---------------------------------------------------------------- watchdog + CAN TX
 
     def update(self, now_ms):
-        """Watchdog check and, when due, the RPDO1 frame. Returns (frames, lines)."""
+        """Watchdog check and, when due, the heartbeat and the RPDO1 frame. Returns (frames, lines)."""
         lines = []
         if self.last_valid_ms is None or now_ms - self.last_valid_ms > WATCHDOG_MS:
             self.v_mps = 0.0
@@ -179,6 +207,12 @@ class Firmware:
                 self.watchdog_tripped = True
                 lines.append("log,serial command watchdog triggered; sending stop")
         frames = []
+        if now_ms >= self.next_beat_ms:
+            frames.append((HEARTBEAT_COB_ID | self.node_id, pack_heartbeat(self.node_state, now_ms, self.serial)))
+            self.node_state = NODE_OPERATIONAL
+            self.next_beat_ms += HEARTBEAT_PERIOD_MS
+            if self.next_beat_ms <= now_ms:
+                self.next_beat_ms = now_ms + HEARTBEAT_PERIOD_MS
         if now_ms >= self.next_tx_ms:
             frames.append((RPDO1_ID, pack_rpdo1(self.v_mps, self.w_radps)))
             self.frames_sent += 1

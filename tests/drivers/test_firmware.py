@@ -47,8 +47,11 @@ def test_tpdo1_decode_both_layouts():
 
 
 def frames_v_w(frames):
+    """(v, w) of the RPDO1 frames (the heartbeat frames, 0x742, are checked on their own)."""
     out = []
     for can_id, data in frames:
+        if can_id == 0x742:
+            continue
         assert can_id == 0x20E and data[0] == 5
         _, v, w, _, _ = struct.unpack("<BhhBBx", data)
         out.append((v, w))
@@ -139,6 +142,38 @@ def test_tpdo1_feedback_and_not_auto_active_zeroes_command():
     assert f.on_can(0x18E, b"\x05", 50)[0].startswith("err,")
 
 
+def test_farm_ng_heartbeat_every_second_bootup_then_operational():
+    # farm-ng MainLoop's FarmngHeartbeat: "<BI3s" on 0x700 | node id, 1 Hz, first beat at boot
+    f = fw.Firmware(5, node_id=0x42, serial=b"\xa1\xb2\xc3\xd4")
+    beats = []
+    for t in range(5, 3100, 10):
+        beats += [(t, i, d) for i, d in f.update(t)[0] if i != 0x20E]
+    assert [(t, i) for t, i, _ in beats] == [(5, 0x742), (1005, 0x742), (2005, 0x742), (3005, 0x742)]
+    decoded = [struct.unpack("<BI3s", d) for _, _, d in beats]
+    assert decoded[0] == (0x00, 5, b"\xa1\xb2\xc3")       # BOOTUP, uptime ms, 3 serial bytes
+    assert decoded[1:] == [(0x05, 1005, b"\xa1\xb2\xc3"), (0x05, 2005, b"\xa1\xb2\xc3"),
+                           (0x05, 3005, b"\xa1\xb2\xc3")]  # OPERATIONAL
+    assert all(len(d) == 8 for _, _, d in beats)
+    # the uptime field wraps as a uint32; a short serial is zero-padded; a stall sends one beat, no burst
+    assert struct.unpack("<BI3s", fw.pack_heartbeat(5, 2**32 + 7, b"\x01")) == (5, 7, b"\x01\x00\x00")
+    g = fw.Firmware(0, node_id=0x10)
+    assert [i for i, _ in g.update(0)[0]] == [0x710, 0x20E]
+    assert [i for i, _ in g.update(10_000)[0]] == [0x710, 0x20E]
+    assert [i for i, _ in g.update(10_500)[0]] == [0x20E]
+    assert [i for i, _ in g.update(11_000)[0]] == [0x710, 0x20E]
+
+
+@pytest.mark.parametrize("text, node_id", [("0x42\n", 0x42), ("67", 67), (" 0x7f ", 0x7F), ("0o17", 15)])
+def test_node_id_file_values(text, node_id):
+    assert fw.parse_node_id(text) == node_id
+
+
+@pytest.mark.parametrize("text", ["", "0", "0x80", "-1", "forty-two", "0x700"])
+def test_node_id_file_refuses_ids_outside_the_11_bit_range(text):
+    with pytest.raises(ValueError):
+        fw.parse_node_id(text)
+
+
 # ---------------------------------------------------------------- code.py with stand-ins
 
 
@@ -220,7 +255,9 @@ def install_standins(monkeypatch):
     usb_cdc.console, usb_cdc.data = FakeConsole(), None
     supervisor = types.ModuleType("supervisor")
     supervisor.runtime = types.SimpleNamespace(autoreload=True)
-    for mod in (canio, board, digitalio, usb_cdc, supervisor):
+    microcontroller = types.ModuleType("microcontroller")
+    microcontroller.cpu = types.SimpleNamespace(uid=bytearray(b"\x10\x20\x30\x40\x50\x60"))
+    for mod in (canio, board, digitalio, usb_cdc, supervisor, microcontroller):
         monkeypatch.setitem(sys.modules, mod.__name__, mod)
     monkeypatch.setitem(sys.modules, "rownav_fw", fw)  # flat import, as on the CIRCUITPY drive
     return usb_cdc.console, supervisor, pins
@@ -249,9 +286,28 @@ def test_code_py_end_to_end_with_standins(monkeypatch):
     assert can.baudrate == 250000 and can.matches[0].id == 0x18E
     assert pins == {"STBY": False, "BOOST": True, "LED": False}  # LED dark: no command yet
     assert supervisor.runtime.autoreload is False and console.write_timeout == 0
-    assert [i for i, _ in can.sent] == [0x20E] * 5  # 0, 50, 100, 150, 200
-    assert all(d == bytes.fromhex("0500000000000000") for _, d in can.sent)
-    assert b"log,rownav feather firmware ready\r\n" in console.tx
+    # the heartbeat at boot (node 0x42: no /node_id.txt here), then RPDO1 at 0, 50, 100, 150, 200
+    assert [i for i, _ in can.sent] == [0x742] + [0x20E] * 5
+    assert struct.unpack("<BI3s", can.sent[0][1]) == (0x00, 10, b"\x40\x50\x60")  # at the first pass; uid[-3:]
+    assert all(d == bytes.fromhex("0500000000000000") for _, d in can.sent[1:])
+    assert b"log,rownav feather firmware ready, node 0x42\r\n" in console.tx
+
+
+@pytest.mark.parametrize("content, node, error", [("0x43\n", 0x743, None), ("0x99", 0x742, "err,/node_id.txt")])
+def test_code_py_node_id_from_the_drive(monkeypatch, tmp_path, content, node, error):
+    console, _, _ = install_standins(monkeypatch)
+    code = load_code_py()
+    real_open = open
+
+    def fake_open(path, *a, **kw):  # /node_id.txt at the root of CIRCUITPY
+        return real_open(tmp_path / "node_id.txt", *a, **kw) if path == "/node_id.txt" else real_open(path, *a, **kw)
+
+    (tmp_path / "node_id.txt").write_text(content)
+    monkeypatch.setattr(code, "open", fake_open, raising=False)
+    ticks = iter(range(0, 10_000, 10))
+    code.main(clock_ms=lambda: next(ticks), iterations=2)
+    assert FakeCAN.last.sent[0][0] == node
+    assert (error in console.tx.decode()) if error else ("err," not in console.tx.decode())
 
 
 def test_code_py_commands_feedback_and_watchdog(monkeypatch):
@@ -274,7 +330,8 @@ def test_code_py_commands_feedback_and_watchdog(monkeypatch):
     script[500] = lambda: led_at.setdefault(500, pins["LED"])  # the LED as set after the 490 ms pass
     code.main(clock_ms=clock, iterations=120)  # 10 .. 1200 ms
     sent = FakeCAN.last.sent
-    vw = [struct.unpack("<BhhBBx", d)[1:3] for _, d in sent]
+    assert [i for i, _ in sent if i != 0x20E] == [0x742] * 2  # heartbeats at 10 and 1010 ms
+    vw = [struct.unpack("<BhhBBx", d)[1:3] for i, d in sent if i == 0x20E]
     # frames at 50 ms steps starting at 10 ms: zeros until the command at 100 ms ...
     assert vw[:2] == [(0, 0), (0, 0)]
     assert (500, 100) in vw
@@ -289,7 +346,8 @@ def test_code_py_commands_feedback_and_watchdog(monkeypatch):
     assert led_at == {500: True} and pins["LED"] is False  # lit while driving, dark after the watchdog
 
 
-ALLOWED_FW_IMPORTS = {"canio", "usb_cdc", "board", "digitalio", "time", "struct", "supervisor", "rownav_fw"}
+ALLOWED_FW_IMPORTS = {"canio", "usb_cdc", "board", "digitalio", "microcontroller", "time", "struct", "supervisor",
+                      "rownav_fw"}
 
 
 @pytest.mark.parametrize("name", ["code.py", "rownav_fw.py"])
