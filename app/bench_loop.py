@@ -20,7 +20,9 @@ publish; work, CPU, off-CPU, wake-up lateness) and garbage-collector passes are 
 Alongside, a bare 10 Hz sleep loop runs in its own process for the same window (``host
 reference``): what this machine gives any periodic program at that moment. On a shared virtual
 machine that is far from exact under this load (a vCPU is descheduled for tens of ms at times),
-so the loop's figures are to be read against it. Besides p50/p99/max, both report how many
+so the loop's figures are to be read against it. A second bare loop runs on the control loop's
+own scheduling (``SCHED_FIFO`` at ``server.loop_rt_priority``, when the machine allows it):
+what the best periodic thread could get here. Besides p50/p99/max, both report how many
 periods were more than 5 ms off (steadier than a p99 of ~200 samples). Goal (issue 4): p99
 within 5 ms of the control period (T_c = 0.1 s, Table 2).
 """
@@ -174,8 +176,14 @@ def wait_ready(base: str, token: str, proc: subprocess.Popen, timeout_s: float =
 # The host reference: a 10 Hz loop in its own process (no GIL shared with anything), on absolute
 # deadlines like the rate keeper; prints its periods (ms) as JSON when the window is over.
 _REFERENCE = """
-import json, sys, time
-period, end = float(sys.argv[1]), time.monotonic() + float(sys.argv[2])
+import json, os, sys, time
+period, end, prio = float(sys.argv[1]), time.monotonic() + float(sys.argv[2]), int(sys.argv[3])
+if prio > 0:
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
+    except (AttributeError, OSError):
+        print(json.dumps(None))
+        sys.exit(0)
 nxt, last, out = time.monotonic() + period, None, []
 while nxt < end:
     time.sleep(max(0.0, nxt - time.monotonic()))
@@ -187,8 +195,10 @@ print(json.dumps(out))
 """
 
 
-def start_reference(period_s: float, seconds: float) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-c", _REFERENCE, repr(period_s), repr(seconds)],
+def start_reference(period_s: float, seconds: float, rt_priority: int = 0) -> subprocess.Popen:
+    """The bare loop, with ordinary scheduling or (``rt_priority`` > 0) on SCHED_FIFO like the
+    control loop; a refused SCHED_FIFO gives no periods (the line is then left out)."""
+    return subprocess.Popen([sys.executable, "-c", _REFERENCE, repr(period_s), repr(seconds), str(rt_priority)],
                             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
 
 
@@ -282,8 +292,11 @@ def bench(seconds: float, clients: int, uploads: int = UPLOADS) -> dict:
             except BenchLoopError as exc:
                 raise BenchLoopError(f"{exc}\n  server log ({log_path.name}):\n{_log_tail(log_path)}") from None
             ref = start_reference(cfg.control.common.period_s, seconds)
+            prio = cfg.server.loop_rt_priority
+            ref_rt = start_reference(cfg.control.common.period_s, seconds, prio) if prio > 0 else None
             load = asyncio.run(_load(base, token, seconds, clients, csv, uploads, proc))
             load["reference_ms"] = reference_periods(ref)
+            load["reference_rt_ms"] = reference_periods(ref_rt) if ref_rt is not None else []
             after = _get_json(base, token, "/api/status") or {}
             debug = _get_json(base, token, "/api/debug/loop")
             if proc.poll() is not None:
@@ -332,6 +345,8 @@ def summarize(cfg: Any, seconds: float, clients: int, before: dict, after: dict,
                    "latency_ms": {k: lat[k] for k in ("p50", "p99", "max")}, "errors": load["errors"]},
         "uploads": load["uploads"],
         "host_reference_ms": stats_ms(load.get("reference_ms") or [], target_ms),
+        "host_reference_rt_ms": {**stats_ms(load.get("reference_rt_ms") or [], target_ms),
+                                 "sched": f"SCHED_FIFO:{cfg.server.loop_rt_priority}"},
         "gc_ms": debug.get("gc_ms") if isinstance(debug, dict) else None,
         "phases_ms": debug.get("phases_ms") if isinstance(debug, dict) else None,
         "switch_interval_s": debug.get("switch_interval_s") if isinstance(debug, dict) else None,
@@ -372,6 +387,11 @@ def print_report(r: dict) -> None:
         print(f"  host reference ms   p50 {_f(ref['p50'])}  p99 {_f(ref['p99'])}  max {_f(ref['max'])}   ({ref['n']} "
               f"periods; {_f(ref.get('off_goal'), 'd')} off by > {GOAL_MS:g} ms: a bare 10 Hz sleep loop in its own "
               f"process, same window, i.e. this machine's own jitter)")
+    rt = r.get("host_reference_rt_ms") or {}
+    if rt.get("n"):
+        print(f"  host reference, RT  p50 {_f(rt['p50'])}  p99 {_f(rt['p99'])}  max {_f(rt['max'])}   ({rt['n']} "
+              f"periods; {_f(rt.get('off_goal'), 'd')} off by > {GOAL_MS:g} ms: the same bare loop on {rt['sched']}, "
+              f"the control loop's scheduling)")
     ph = r.get("phases_ms") or {}
     if ph:
         parts = "  ".join(f"{k} {_f(v.get('p50'))}/{_f(v.get('p99'))}" for k, v in ph.items() if isinstance(v, dict))

@@ -59,6 +59,7 @@ def test_smoke_json_keys(capsys):
     assert r["status"]["requests"] > 0 and r["loop"]["observed_periods"] > 0
     assert len(r["uploads"]) == 1 and r["uploads"][0]["status"] == 201
     assert isinstance(r["goal"]["met"], bool)
+    assert r["host_reference_rt_ms"]["sched"] == "SCHED_FIFO:10"  # the bare loop on the control loop's policy
     # the server's control and bridge threads report their scheduling (server.loop_rt_priority = 10)
     for thread in ("loop", "bridge"):
         assert re.fullmatch(r"SCHED_FIFO:10|SCHED_OTHER \(.+\)", r["loop"]["sched"][thread]), r["loop"]["sched"]
