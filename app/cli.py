@@ -18,13 +18,14 @@ _HANDLERS = {
     "metrics": ("app.cmd_metrics", "run"),
     "bench": ("app.cmd_bench", "run"),
     "db": ("app.cmd_db", "run"),
+    "sim-devices": ("app.cmd_simdevices", "run"),
 }
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="rownav", description="RTK-GNSS row navigation appliance")
     p.add_argument("--version", action="store_true", help="print the version and exit")
-    sub = p.add_subparsers(dest="command", metavar="{serve,sim-eval,replay,metrics,bench,db}")
+    sub = p.add_subparsers(dest="command", metavar="{serve,sim-eval,replay,metrics,bench,db,sim-devices}")
 
     s = sub.add_parser("serve", help="the appliance: HTTP API, web page, control loop")
     s.add_argument("--config", help="configuration file (YAML or JSON)")
@@ -75,6 +76,12 @@ def build_parser() -> argparse.ArgumentParser:
     du = dsub.add_parser("upgrade", help="apply migrations")
     du.add_argument("--db", help="SQLite database path")
     du.add_argument("--config", help="configuration file")
+
+    v = sub.add_parser("sim-devices", help="the simulated robot behind serial-port links, for a hardware configuration")
+    v.add_argument("--dir", required=True, help="existing directory for the links gnss/imu/um982/feather and status.json")
+    v.add_argument("--source", choices=["single", "dual"], help="localization set-up (default: the config's)")
+    v.add_argument("--config", help="configuration file (the server's: gates, mounting, source)")
+    v.add_argument("--seed", type=int, help="simulator seed (default: sim.seed)")
     return p
 
 

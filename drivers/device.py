@@ -258,7 +258,8 @@ class Um982Device(DeviceReader):
 
     ``write_corrections(frame)`` may be called from the NTRIP thread; frames wait in a queue
     bounded at ``ntrip.rtcm_queue_max_bytes`` that ``poll`` drains before reading. When full,
-    the oldest frames are dropped (newer corrections are worth more) and counted -- never silently.
+    the oldest frames are dropped (newer corrections are worth more) and counted -- never silently;
+    while the port is down every queued frame is dropped (and counted) at each poll.
     """
 
     def __init__(self, name, transport, make_decoder, make_config=None, *, queue_max_bytes: int = 65536):
@@ -284,6 +285,15 @@ class Um982Device(DeviceReader):
 
     def _drain_corrections(self) -> None:
         if not self.transport.connected:
+            # corrections are worth something for a second or two: a port that is down (unplugged,
+            # reopening) drops them, counted, instead of handing the receiver a stale backlog
+            # ahead of its start-up commands when it comes back
+            with self._queue_lock:
+                if self._queue:
+                    self.rtcm_dropped_frames += len(self._queue)
+                    self.rtcm_dropped_bytes += self._queue_bytes
+                    self._queue.clear()
+                    self._queue_bytes = 0
             return
         with self._queue_lock:
             batch = b"".join(self._queue)

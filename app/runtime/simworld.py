@@ -68,6 +68,7 @@ class _Pty:
         self.bytes_out = 0
         self.dropped_out = 0
         self.bytes_in = 0
+        self.paced = False  # a host reader's byte count paces the clock (SimWorld.pace_by): keep _unread
         self._unread: collections.deque[tuple[float, int]] = collections.deque()  # (chunk time, bytes_out after it)
 
     def oldest_unread_s(self, consumed: int) -> float | None:
@@ -90,7 +91,7 @@ class _Pty:
             n = 0
         self.bytes_out += n
         self.dropped_out += len(data) - n
-        if n and t_s is not None:
+        if n and t_s is not None and self.paced:  # trimmed by oldest_unread_s at every pacing step
             self._unread.append((t_s, self.bytes_out))
 
     def read(self) -> bytes:
@@ -167,7 +168,7 @@ class SimWorld:
         self._truth = self._read_truth()
         self._last_emit_s: dict[str, float] = {}
         self.feather = _FeatherTap()
-        # port -> bytes its host reader has read (set by app.runtime.devices); paces the clock
+        # port -> bytes its host reader has read (SimWorld.pace_by); paces the clock
         self.consumed: dict[str, Callable[[], int]] = {}
         self._next_save_s = 0.0
         self.errors = 0
@@ -177,6 +178,14 @@ class SimWorld:
 
     def slave_path(self, port: str) -> str:
         return self.ptys[port].path
+
+    def pace_by(self, port: str, bytes_read: Callable[[], int]) -> None:
+        """Let the host reader of ``port`` (its count of bytes read) hold the clock back while it
+        has not read what the world wrote (``_pace_time``). Only for the receiver ports and a
+        clock that can be paced; any other port keeps no record of unread bytes."""
+        self.consumed[port] = bytes_read
+        if port in PACED_PORTS and port in self.ptys and hasattr(self.clock, "pace"):
+            self.ptys[port].paced = True
 
     def call(self, fn: Callable[[SimBytes], object]) -> Future:
         """Run ``fn(simbytes)`` in the world thread at its next wake-up; the result via the future."""

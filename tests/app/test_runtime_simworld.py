@@ -77,7 +77,7 @@ def test_world_writes_real_bytes_reads_the_bridge_and_paces_the_clock(tmp_path):
         um982 = os.open(world.slave_path("um982"), os.O_RDWR | os.O_NONBLOCK)
         feather = os.open(world.slave_path("feather"), os.O_RDWR | os.O_NONBLOCK)
         READ["bytes"] = 0
-        world.consumed["um982"] = lambda: READ["bytes"]
+        world.pace_by("um982", lambda: READ["bytes"])
         for k in range(1, 6):
             clock.t = 0.1 * k
             world.step(clock.t)
@@ -94,6 +94,9 @@ def test_world_writes_real_bytes_reads_the_bridge_and_paces_the_clock(tmp_path):
         _drain(um982, world.ptys["um982"])
         world.step(0.56)
         assert clock.paced[-1] == world.sb.t_s  # everything read: no hold-back
+        # only a paced port keeps the record of unread chunks (it would grow without bound otherwise)
+        assert world.ptys["um982"].paced and not world.ptys["feather"].paced
+        assert world.ptys["feather"].bytes_out > 0 and len(world.ptys["feather"]._unread) == 0
         os.write(feather, b"0.500000,0.100000\n")
         world.step(0.6)
         tap = world.status()["feather_rx"]

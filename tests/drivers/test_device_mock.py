@@ -65,7 +65,7 @@ def test_config_sequence_gaps_without_replies():
     assert seq.due_write(0.2) is None and seq.done and seq.state == "configured"
 
 
-def test_rtcm_queue_bound_drops_oldest_and_counts():
+def test_rtcm_queue_bound_drops_oldest_and_a_port_down_drops_the_backlog():
     cfg = Config()
     cfg = cfg.model_copy(update={"receivers": cfg.receivers.model_copy(update={"configure_on_start": False}),
                                  "ntrip": cfg.ntrip.model_copy(update={"rtcm_queue_max_bytes": 25})})
@@ -75,10 +75,15 @@ def test_rtcm_queue_bound_drops_oldest_and_counts():
         dev.write_corrections(bytes([i]) * 10)
     st = dev.status(0.0)
     assert (st["rtcm_queued_bytes"], st["rtcm_dropped_frames"], st["rtcm_dropped_bytes"]) == (20, 3, 30)
+    # a poll while the port is down drops the (stale by the time it is back) backlog, counted
+    dev.poll(0.0)
+    st = dev.status(0.0)
+    assert (st["rtcm_queued_bytes"], st["rtcm_dropped_frames"], st["rtcm_dropped_bytes"]) == (0, 5, 50)
     port.restore()
-    dev.poll(0.0)  # the port opens on this read; the queue drains on the next pass
-    dev.poll(0.01)
-    assert b"".join(port.written) == bytes([3]) * 10 + bytes([4]) * 10
+    dev.poll(0.1)  # the port opens on this read
+    dev.write_corrections(bytes([7]) * 10)
+    dev.poll(0.2)  # fresh corrections go straight out
+    assert b"".join(port.written) == bytes([7]) * 10 and port.written
 
 
 def test_run_loop_delivers_to_sink_and_closes():

@@ -70,9 +70,12 @@ class StatusRecorder:
 
 
 class Server:
-    def __init__(self, db: Path, rate: int = SIM_RATE):
+    """``serve_args`` replaces ``--sim --sim-rate <rate>`` (e.g. ``["--config", FILE]``: hardware mode)."""
+
+    def __init__(self, db: Path, rate: int = SIM_RATE, serve_args: list[str] | None = None):
         self.db = db
         self.rate = rate
+        self.serve_args = ["--sim", "--sim-rate", str(rate)] if serve_args is None else list(serve_args)
         self.port = free_port()
         self.proc: subprocess.Popen | None = None
         self.log_path = db.parent / f"server-{self.port}.log"
@@ -84,7 +87,7 @@ class Server:
         env = dict(os.environ, ROWNAV_TOKEN=TOKEN)
         self._log = open(self.log_path, "ab")
         self.proc = subprocess.Popen(
-            [str(ROWNAV), "serve", "--sim", "--sim-rate", str(self.rate), "--port", str(self.port),
+            [str(ROWNAV), "serve", *self.serve_args, "--port", str(self.port),
              "--viewer-port", "0", "--db", str(self.db)],
             cwd=str(ROOT), env=env, stdout=self._log, stderr=subprocess.STDOUT)
         deadline = time.monotonic() + START_TIMEOUT_S
@@ -202,8 +205,9 @@ def viewer_token(server) -> str:
     return r.json()["token"]
 
 
-def _start_localized(tmp_path, attempts: int = 3) -> Server:
-    """A server whose simulated receivers have produced a valid state.
+def _start_localized(tmp_path, attempts: int = 3, make=None) -> Server:
+    """A server whose simulated receivers have produced a valid state (``make(attempt)`` builds
+    each attempt's server; default: ``serve --sim`` on a fresh database).
 
     A fresh ``serve --sim`` that stayed at localization ``no_state`` was seen in loaded full-suite
     runs. The cause: the pty tests "unplugged" a device but kept its symlink, so their transport's
@@ -214,8 +218,9 @@ def _start_localized(tmp_path, attempts: int = 3) -> Server:
     next to the test's files, reported as a ``StuckStartWarning`` in the session's warnings
     summary (so it never goes unseen), and a fresh server (new database) is started instead.
     """
+    make = make or (lambda attempt: Server(tmp_path / f"rownav-{attempt}.db"))
     for attempt in range(attempts):
-        srv = Server(tmp_path / f"rownav-{attempt}.db").start()
+        srv = make(attempt).start()
         try:
             srv.wait(lambda s: s["localization"]["valid"], "valid localization", timeout_s=20.0)
             return srv
@@ -223,7 +228,7 @@ def _start_localized(tmp_path, attempts: int = 3) -> Server:
             log_path = tmp_path / "stuck-starts.log"
             with open(log_path, "a") as fh:
                 fh.write(f"attempt {attempt}: {exc}\n{json.dumps(srv.status().get('devices'))}\n{srv.log()}\n")
-            warnings.warn(StuckStartWarning(f"serve --sim start {attempt + 1} stayed unlocalized; see {log_path}"))
+            warnings.warn(StuckStartWarning(f"server start {attempt + 1} stayed unlocalized; see {log_path}"))
             srv.stop()
     raise AssertionError(f"no server reached valid localization in {attempts} starts; see {tmp_path}/stuck-starts.log")
 
@@ -239,3 +244,23 @@ def server(tmp_path):
         yield srv
     finally:
         srv.stop()
+
+
+@pytest.fixture
+def start_localized(tmp_path):
+    """A factory: ``start_localized(serve_args)`` starts a server with those ``serve`` arguments
+    instead of ``--sim`` (e.g. ``["--config", FILE]``: hardware mode) and waits for a valid state,
+    retried as :func:`_start_localized` does; every server it started is stopped at the end."""
+    started: list[Server] = []
+
+    def start(serve_args: list[str]) -> Server:
+        srv = _start_localized(tmp_path, make=lambda attempt: Server(tmp_path / f"rownav-{attempt}.db",
+                                                                     serve_args=serve_args))
+        started.append(srv)
+        return srv
+
+    try:
+        yield start
+    finally:
+        for srv in started:
+            srv.stop()
