@@ -11,8 +11,11 @@ import { initRecord } from "./js/record.js";
 import { initRuns, loadRuns } from "./js/runs.js";
 import { initCommissioning, loadCommissioning } from "./js/commissioning.js";
 import { initSim } from "./js/sim.js";
+import { initAccess } from "./js/access.js";
 
 const TABS = ["run", "missions", "teleop", "runs", "commissioning", "sim"];
+// panels without a tab button: Access opens from the footer, for operators only
+const PANELS = [...TABS, "access"];
 const UNREACHABLE_RETRY_MAX_MS = 15000;
 
 const ctx = createContext();
@@ -32,16 +35,18 @@ function show(screen) {
 
 function currentTab() {
   const t = location.hash.replace(/^#/, "");
-  return TABS.includes(t) ? t : "run";
+  if (t === "access" && !ctx.isOperator) return "run";
+  return PANELS.includes(t) ? t : "run";
 }
 
 function showTab() {
   const tab = currentTab();
-  for (const t of TABS) {
+  for (const t of PANELS) {
     const panel = $(`#panel-${t}`);
-    const btn = $(`#tab-${t}`);
+    const btn = $(`#tab-${t}`) || $(`#${t}-open`);
     panel.hidden = t !== tab;
-    btn.setAttribute("aria-selected", String(t === tab));
+    if (btn.classList.contains("tab")) btn.setAttribute("aria-selected", String(t === tab));
+    else btn.setAttribute("aria-current", t === tab ? "page" : "false");
     btn.classList.toggle("current", t === tab);
   }
   window.scrollTo(0, 0);
@@ -115,6 +120,7 @@ async function enter(role) {
     initRuns(ctx);
     initCommissioning(ctx);
     initSim(ctx);
+    initAccess(ctx, { signedOut: leave });
     statusLink = startStatus(ctx);
   } else if (statusLink) {
     statusLink.reconnect();
@@ -132,6 +138,11 @@ async function enter(role) {
 
 async function onLogout() {
   try { await api.logout(); } catch { /* the cookie is gone either way */ }
+  leave();
+}
+
+/** This browser's login has ended: start again from a clean page (the login screen). */
+function leave() {
   ctx.role = null;
   if (statusLink) statusLink.stop();
   location.hash = "";

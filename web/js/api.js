@@ -82,6 +82,12 @@ export const api = {
   login: (token) => post("/api/auth/login", { token }),
   me: () => get("/api/auth/me"),
   logout: () => post("/api/auth/logout"),
+  // access (operators): browser logins and tokens
+  sessions: () => get("/api/auth/sessions"),
+  endSession: (id) => del(`/api/auth/sessions/${encodeURIComponent(id)}`),
+  tokens: () => get("/api/tokens"),
+  createToken: (role, label) => post("/api/tokens", { role, label }),
+  revokeToken: (id) => del(`/api/tokens/${encodeURIComponent(id)}`),
   // status
   status: () => get("/api/status"),
   // missions
