@@ -7,7 +7,8 @@ system chromium like an operator would and saves PNGs:
 
 phone 360x740: ``phone-login``, ``phone-missions-preview`` (the validation preview of the
 vineyard route), ``phone-status-run`` (status bar during a run: segment advancing, e_y live),
-``phone-teleop`` (the hold-to-drive pad while held), ``phone-commissioning`` (a check passed);
+``phone-teleop`` (the hold-to-drive pad while held), ``phone-commissioning`` (a check passed),
+``phone-access`` (the operator's logged-in browsers and tokens);
 laptop 1280x800: ``laptop-run`` (the page during the run) and ``laptop-viser`` (the Viser 3-D view,
 rendered with SwiftShader WebGL). Each shot checks that its screen shows what it claims (texts,
 and for the 3-D view that the path colours and the robot's trail are on the canvas) and fails
@@ -137,6 +138,16 @@ def phone_commissioning(page, out: Path) -> None:
     _shoot(page, out, "phone-commissioning")
 
 
+def phone_access(page, out: Path) -> None:
+    """The operator's Access panel: the logged-in browsers (this one marked) and the tokens."""
+    page.locator("#access-open").click()
+    expect(page.locator("#panel-access")).to_be_visible()
+    expect(page.locator("[data-testid=this-browser]")).to_be_visible()
+    page.evaluate("window.scrollTo(0, 0)")
+    page.wait_for_timeout(300)
+    _shoot(page, out, "phone-access")
+
+
 def laptop_viser(browser_gl, viewer_port: int, out: Path) -> None:
     ctx = browser_gl.new_context(viewport=harness.DESKTOP, device_scale_factor=1)
     page = ctx.new_page()
@@ -207,6 +218,7 @@ def main(argv: list[str] | None = None) -> int:
                 api.wait_for(lambda s: abs(s["sim"]["truth"]["v"]) < 1e-3, what="robot at rest")
                 phone_teleop(phone, out)
                 phone_commissioning(phone, out)
+                phone_access(phone, out)
                 laptop_ctx.close()
                 phone_ctx.close()
                 browser_gl.close()
