@@ -25,6 +25,7 @@ import logging
 import os
 import select
 import threading
+import time
 import tty
 from concurrent.futures import Future
 from dataclasses import dataclass
@@ -40,7 +41,7 @@ from nav.config import Config
 
 log = logging.getLogger("rownav.simworld")
 _HISTORY = 400  # truth samples kept for interpolation (>= 2 s at the world step)
-STUCK_READER_S = 1.0  # sim s: a reader this far behind no longer holds the clock back
+STUCK_READER_WALL_S = 2.0  # wall s: a chunk unread this long no longer holds the clock back (dead reader)
 # ports whose reader paces the clock (the Feather's feedback, read by the bridge thread, does not)
 PACED_PORTS = ("gnss", "imu", "um982")
 
@@ -70,6 +71,9 @@ class _Pty:
         self.bytes_in = 0
         self.paced = False  # a host reader's byte count paces the clock (SimWorld.pace_by): keep _unread
         self._unread: collections.deque[tuple[float, int]] = collections.deque()  # (chunk time, bytes_out after it)
+
+    def forget_unread(self) -> None:
+        self._unread.clear()
 
     def oldest_unread_s(self, consumed: int) -> float | None:
         """World time of the oldest chunk not yet read, given the bytes the host's reader has read
@@ -168,8 +172,10 @@ class SimWorld:
         self._truth = self._read_truth()
         self._last_emit_s: dict[str, float] = {}
         self.feather = _FeatherTap()
-        # port -> bytes its host reader has read (SimWorld.pace_by); paces the clock
-        self.consumed: dict[str, Callable[[], int]] = {}
+        # port -> (open generation, bytes read) of its host reader (SimWorld.pace_by); paces the clock
+        self.consumed: dict[str, Callable[[], tuple[int, int]]] = {}
+        self._pace_base: dict[str, tuple[int, int]] = {}  # port -> (generation, bytes_out - read at that open)
+        self._held: dict[str, tuple[float, float]] = {}  # port -> (oldest unread chunk's time, wall time first seen)
         self._next_save_s = 0.0
         self.errors = 0
         self.last_error = ""
@@ -179,11 +185,12 @@ class SimWorld:
     def slave_path(self, port: str) -> str:
         return self.ptys[port].path
 
-    def pace_by(self, port: str, bytes_read: Callable[[], int]) -> None:
-        """Let the host reader of ``port`` (its count of bytes read) hold the clock back while it
-        has not read what the world wrote (``_pace_time``). Only for the receiver ports and a
-        clock that can be paced; any other port keeps no record of unread bytes."""
-        self.consumed[port] = bytes_read
+    def pace_by(self, port: str, read_count: Callable[[], tuple[int, int]]) -> None:
+        """Let the host reader of ``port`` hold the clock back while it has not read what the world
+        wrote (``_pace_time``); ``read_count()`` is its transport's ``(generation, bytes_in)``.
+        Only for the receiver ports and a clock that can be paced; any other port keeps no record
+        of unread bytes."""
+        self.consumed[port] = read_count
         if port in PACED_PORTS and port in self.ptys and hasattr(self.clock, "pace"):
             self.ptys[port].paced = True
 
@@ -264,6 +271,7 @@ class SimWorld:
         """One wake-up: calls, host bytes, world advance, bytes out, truth, pose save."""
         t = self.world_time(t_clock_s)
         self._run_calls()
+        self._observe_opens()  # before this step's writes: they are after any open seen here
         for chunk in self.sb.advance_until(max(t, self.sb.t_s)):
             self.ptys[chunk.port].write(chunk.data, chunk.t_s)
             self._last_emit_s[chunk.port] = chunk.t_s
@@ -283,19 +291,49 @@ class SimWorld:
             self._next_save_s = truth.t_s + self.cfg.sim.pose_save_period_s
             self.save_pose()
 
+    def _observe_opens(self) -> None:
+        """At a reader's new open ``generation``, count what the world has written so far as
+        consumed (pyserial's open emptied the input buffer) and forget the unread chunks."""
+        for port, probe in self.consumed.items():
+            p = self.ptys.get(port)
+            if p is None:
+                continue
+            generation, read = probe()
+            base = self._pace_base.get(port)
+            if base is None or base[0] != generation:
+                self._pace_base[port] = (generation, p.bytes_out - read)
+                p.forget_unread()
+
     def _pace_time(self) -> float:
         """How far the clock may count the world as done: its own time, held back to the oldest
         chunk a device reader has not read yet (a starved reader would otherwise see its bytes
-        arrive late and the loop stale data), but never more than STUCK_READER_S (a dead reader
-        must not freeze the simulation; the robot then stops for stale localization)."""
+        arrive late and the loop stale data).
+
+        Two things must not freeze the simulation (the clock never runs ``sim.max_clock_lead_s``
+        past this time, so a hold that never ends stops everyone's time for good):
+        - a (re)open: pyserial empties the input buffer when it opens a port, so what the world
+          wrote before the reader's open is never read. At each new open ``generation`` the bytes
+          written so far count as consumed, and the record of unread chunks starts afresh
+          (``_observe_opens``, before each step's writes);
+        - a dead reader: a chunk left unread for ``STUCK_READER_WALL_S`` of wall time no longer
+          holds the clock (the robot then stops for stale localization, as on the robot).
+        """
         now = self.sb.t_s
         t = now
+        wall = time.monotonic()
         for port in PACED_PORTS:
-            p, probe = self.ptys.get(port), self.consumed.get(port)
-            if p is None or probe is None:
+            p, probe, base = self.ptys.get(port), self.consumed.get(port), self._pace_base.get(port)
+            if p is None or probe is None or base is None:
                 continue
-            oldest = p.oldest_unread_s(probe())
-            if oldest is not None and now - oldest < STUCK_READER_S:
+            oldest = p.oldest_unread_s(probe()[1] + base[1])
+            if oldest is None:
+                self._held.pop(port, None)
+                continue
+            held = self._held.get(port)
+            if held is None or held[0] != oldest:
+                held = (oldest, wall)
+                self._held[port] = held
+            if wall - held[1] < STUCK_READER_WALL_S:
                 t = min(t, oldest)
         return t
 

@@ -77,7 +77,7 @@ def test_world_writes_real_bytes_reads_the_bridge_and_paces_the_clock(tmp_path):
         um982 = os.open(world.slave_path("um982"), os.O_RDWR | os.O_NONBLOCK)
         feather = os.open(world.slave_path("feather"), os.O_RDWR | os.O_NONBLOCK)
         READ["bytes"] = 0
-        world.pace_by("um982", lambda: READ["bytes"])
+        world.pace_by("um982", lambda: (1, READ["bytes"]))
         for k in range(1, 6):
             clock.t = 0.1 * k
             world.step(clock.t)
@@ -116,3 +116,61 @@ def test_world_writes_real_bytes_reads_the_bridge_and_paces_the_clock(tmp_path):
         assert math.hypot(tr.x_m - tr0.x_m, tr.y_m - tr0.y_m) < 1e-3 and abs(tr.psi_rad - tr0.psi_rad) < 1e-9
     finally:
         again.close()
+
+
+def test_a_reader_that_opens_after_the_first_bytes_does_not_freeze_the_clock(tmp_path):
+    """pyserial empties the input buffer when it opens a port, so the bytes the world wrote before
+    the reader's open are never read. They must not hold the clock for good (the clock never runs
+    more than sim.max_clock_lead_s past the world's pace, so a hold that never ends stops every
+    thread's time: a fresh ``serve --sim`` then sat at localization ``no_state``)."""
+    from drivers.transport import SerialTransport
+
+    cfg = Config()
+    clock = Clock()
+    world = SimWorld(cfg, clock, PoseStore(tmp_path / "pose.json"))
+    port = SerialTransport(world.slave_path("um982"), reopen_backoff_min_s=0.05, reopen_backoff_max_s=0.2)
+    try:
+        world.pace_by("um982", lambda: (port.generation, port.bytes_in))
+        clock.t = 0.1
+        world.step(clock.t)  # the epoch-0 GGA and heading leave at 0.03 s, before any open
+        assert clock.paced[-1] == pytest.approx(0.03)  # held: nobody has read them
+        port.open()  # ... and the open empties the buffer: those bytes are gone
+        for k in range(2, 8):
+            clock.t = 0.1 * k
+            world.step(clock.t)
+            got = b""
+            for _ in range(50):  # what this step wrote, as the device reader would read it
+                got += port.read(65536)
+                if port.bytes_in + world._pace_base["um982"][1] >= world.ptys["um982"].bytes_out:
+                    break
+                select.select([], [], [], 0.002)
+            world.step(clock.t)
+            assert clock.paced[-1] == pytest.approx(world.clock_time(world.sb.t_s))  # all read: no hold
+        assert port.bytes_in > 0 and b"GGA" in got
+    finally:
+        port.close()
+        world.close()
+
+
+def test_a_dead_reader_holds_the_clock_only_for_a_while(tmp_path, monkeypatch):
+    from app.runtime import simworld
+
+    wall = {"s": 1000.0}
+    monkeypatch.setattr(simworld.time, "monotonic", lambda: wall["s"])
+    cfg = Config()
+    clock = Clock()
+    world = SimWorld(cfg, clock, PoseStore(tmp_path / "pose.json"))
+    try:
+        world.pace_by("um982", lambda: (1, 0))  # opened, never reads
+        for k in range(1, 4):
+            clock.t = 0.1 * k
+            world.step(clock.t)
+            assert clock.paced[-1] == pytest.approx(0.03)  # held at the first unread chunk
+        wall["s"] += simworld.STUCK_READER_WALL_S - 0.01
+        world.step(0.4)
+        assert clock.paced[-1] == pytest.approx(0.03)
+        wall["s"] += 0.02  # unread for longer than STUCK_READER_WALL_S: the reader no longer holds time
+        world.step(0.5)
+        assert clock.paced[-1] == pytest.approx(0.5)
+    finally:
+        world.close()

@@ -209,14 +209,16 @@ def _start_localized(tmp_path, attempts: int = 3, make=None) -> Server:
     """A server whose simulated receivers have produced a valid state (``make(attempt)`` builds
     each attempt's server; default: ``serve --sim`` on a fresh database).
 
-    A fresh ``serve --sim`` that stayed at localization ``no_state`` was seen in loaded full-suite
-    runs. The cause: the pty tests "unplugged" a device but kept its symlink, so their transport's
-    reopen landed on whatever pty the kernel handed out next under that number -- a concurrent
-    e2e server's simulated receiver -- and ate its bytes (pyserial's "multiple access on port" in
-    the server log). Fixed in those tests (an unplugged pty takes its name with it); none seen in
-    the full-suite runs since. The guard stays: a stuck start is written to ``stuck-starts.log``
-    next to the test's files, reported as a ``StuckStartWarning`` in the session's warnings
-    summary (so it never goes unseen), and a fresh server (new database) is started instead.
+    A fresh ``serve --sim`` that stayed at localization ``no_state`` was seen now and then. The
+    cause (fixed in app.runtime.simworld): the world paces the clock by what each receiver's
+    reader has read, and pyserial empties a port's input buffer when it opens it; when the world
+    wrote its first bytes before the reader's open (a few ms at ``--sim-rate 10`` on a loaded
+    machine), those bytes were never read, the world held the clock at them, and since the clock
+    never runs ``sim.max_clock_lead_s`` past the world, every thread's time stopped for good.
+    (An earlier suspect, the pty tests' kept symlinks, was a real bug too, fixed in 81ccbe9.) The
+    guard stays: a stuck start is written to ``stuck-starts.log`` next to the test's files,
+    reported as a ``StuckStartWarning`` in the session's warnings summary (so it never goes
+    unseen), and a fresh server (new database) is started instead.
     """
     make = make or (lambda attempt: Server(tmp_path / f"rownav-{attempt}.db"))
     for attempt in range(attempts):
