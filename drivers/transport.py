@@ -37,6 +37,7 @@ Clock = Callable[[], float]
 # one source of truth for the back-off limits: the defaults of the config schema
 _BACKOFF_MIN_S = SerialPort.model_fields["reopen_backoff_min_s"].default
 _BACKOFF_MAX_S = SerialPort.model_fields["reopen_backoff_max_s"].default
+_MIN_IDLE_WAIT_S = 0.001  # wall: the shortest nap of wait_readable on a disconnected port
 
 
 @runtime_checkable
@@ -227,11 +228,13 @@ class SerialTransport:
             return self.connected
         port = self._port
         if port is None:
-            # Disconnected: sleep until the next reopen attempt, at most timeout_s.
+            # Disconnected: sleep until the next reopen attempt, at most timeout_s, and never
+            # less than 1 ms: a caller looping on this (a SCHED_FIFO bridge thread) must not spin
+            # while a reopen is due but not made (the transport's clock may stand still).
             wait_s = timeout_s
             if self._next_open_t_s is not None:
                 wait_s = min(timeout_s, max(0.0, self._next_open_t_s - self._clock()))
-            time.sleep(wait_s)
+            time.sleep(max(wait_s, min(timeout_s, _MIN_IDLE_WAIT_S)))
             return False
         try:
             if port.in_waiting:

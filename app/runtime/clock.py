@@ -124,6 +124,10 @@ def percentile(values, q: float) -> float | None:
     return xs[lo] + (xs[hi] - xs[lo]) * (pos - lo)
 
 
+EARLY_WAKE_WALL_S = 0.0002  # a wake-up this close before the deadline counts as on time
+REWAIT_MIN_WALL_S = 0.001  # a second (third, ...) wait for the same deadline sleeps at least this
+
+
 class RateKeeper:
     """Absolute-deadline scheduler for one periodic loop on ``clock``."""
 
@@ -150,12 +154,17 @@ class RateKeeper:
             work_ms = (time.perf_counter() - self._work_start_wall) * 1000.0
             with self._lock:
                 self._work_ms.append(work_ms)
-        while True:  # a clock that skipped host stalls can wake us early: wait again
+        rewait = False
+        while True:  # a clock that skipped host stalls, or is held by the world, wakes us early
             remaining = self._next_s - clock.now()
-            if remaining <= 0:
+            if remaining <= 0 or (rewait and remaining < EARLY_WAKE_WALL_S * clock.rate):
                 break
-            if clock.wait(remaining, stop):
+            # Again (the deadline did not come while we slept): never less than REWAIT_MIN_WALL_S,
+            # or a clock standing still (paced by a stalled world) would turn this SCHED_FIFO
+            # thread into a spin that starves the very threads it waits for.
+            if clock.wait(max(remaining, REWAIT_MIN_WALL_S * clock.rate) if rewait else remaining, stop):
                 return None
+            rewait = True
         if stop is not None and stop.is_set():
             return None
         now = clock.now()

@@ -65,3 +65,46 @@ def test_percentile_matches_linear_interpolation():
     assert percentile([], 50) is None
     assert percentile([4.0, 1.0, 3.0, 2.0], 50) == pytest.approx(2.5)
     assert percentile([1.0, 2.0, 3.0, 4.0, 5.0], 99) == pytest.approx(4.96)
+
+
+class HeldClock:
+    """A sim clock held still by a stalled world (ScaledClock.pace): now() moves only when told."""
+
+    def __init__(self, rate: float):
+        self.rate = rate
+        self.t = 0.0
+        self.waits: list[float] = []  # clock seconds asked for
+
+    def now(self):
+        return self.t
+
+    def wait(self, dt, stop=None):
+        self.waits.append(dt)
+        if len(self.waits) == 6:  # the world moves again: the clock passes the deadline
+            self.t += 1.0
+        return False
+
+
+@pytest.mark.parametrize("rate", [1.0, 10.0])
+def test_a_clock_standing_still_short_of_the_deadline_is_not_a_spin(rate):
+    """A SCHED_FIFO loop re-waiting microseconds on a clock held still (a stalled sim world paces
+    it) would starve the threads it waits for: a re-wait sleeps at least 1 ms of wall time, and a
+    wake-up within 0.2 ms of the deadline counts as on time."""
+    clock = HeldClock(rate)
+    rk = RateKeeper(clock, 0.1)
+    assert rk.wait() == 0.0  # the first deadline is now
+    clock.t = 0.1 - 0.0005 * rate  # held 0.5 ms (wall) before the next one
+    assert rk.wait() == pytest.approx(1.0 + 0.1 - 0.0005 * rate)  # the world moved at the 6th wait
+    first, *again = clock.waits
+    assert first == pytest.approx(0.0005 * rate)  # the first sleep is exact
+    assert len(again) == 5 and all(dt == pytest.approx(0.001 * rate) for dt in again)  # 1 ms, not 0.5 ms
+
+
+@pytest.mark.parametrize("rate", [1.0, 10.0])
+def test_a_wake_up_a_hair_early_counts_as_on_time(rate):
+    clock = HeldClock(rate)
+    rk = RateKeeper(clock, 0.1)
+    rk.wait()
+    clock.t = 0.1 - 0.00005 * rate  # 50 us (wall) early, and the clock stands still: go
+    assert rk.wait() == pytest.approx(0.1 - 0.00005 * rate)
+    assert len(clock.waits) == 1  # one exact sleep, no re-wait

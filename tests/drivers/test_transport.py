@@ -74,6 +74,23 @@ def test_missing_device_retries_with_backoff_and_reports_disconnected(tmp_path):
     assert t.status()["connected"] is False and "cannot open" in t.status()["last_error"]
 
 
+def test_waiting_on_a_port_whose_reopen_is_due_naps_instead_of_spinning(tmp_path, monkeypatch):
+    import drivers.transport as transport
+
+    clock = FakeClock()
+    t = SerialTransport(str(tmp_path / "ttyNONE"), clock=clock, reopen_backoff_min_s=0.5, reopen_backoff_max_s=2.0)
+    with pytest.raises(TransportError):
+        t.open()
+    naps = []
+    monkeypatch.setattr(transport.time, "sleep", naps.append)
+    assert t.wait_readable(0.1) is False
+    assert naps[-1] == pytest.approx(0.1)  # the reopen is 0.5 s away: the whole timeout
+    clock.t_s += 0.6  # due, but nobody has made it (and a held clock may never move on)
+    assert t.wait_readable(0.1) is False
+    assert naps[-1] == pytest.approx(0.001)  # 1 ms, never sleep(0) in a caller's loop
+    assert t.wait_readable(0.0005) is False and naps[-1] == pytest.approx(0.0005)  # within the timeout
+
+
 def test_pty_loss_raises_once_then_reopens_after_backoff(tmp_path):
     clock = FakeClock()
     link = tmp_path / "ttyDEV"
