@@ -24,6 +24,7 @@ No threads are started here (DESIGN.md floors): the app runs each device loop in
 from __future__ import annotations
 
 import collections
+import os
 import select
 import time
 from typing import Callable, Protocol, runtime_checkable
@@ -210,10 +211,14 @@ class SerialTransport:
         if not self.maintain():
             raise TransportError(f"{self.url}: not connected ({self.last_error or 'not opened'})")
         try:
-            n = self._port.write(data)
+            fd = self._fileno()
+            if fd is None:  # loop://, socket:// ...: pyserial's own write
+                n = self._port.write(data)
+            else:
+                n = self._write_fd(fd, data)
             if self.drain:
                 self._port.flush()
-        except serial.SerialTimeoutException as exc:
+        except (serial.SerialTimeoutException, TimeoutError) as exc:
             raise self._lost("write (timeout)", exc) from None
         except (serial.SerialException, OSError) as exc:
             raise self._lost("write", exc) from None
@@ -221,6 +226,35 @@ class SerialTransport:
             raise self._lost("write", OSError(f"short write {n}/{len(data)} bytes"))
         self.bytes_out += len(data)
         self._moved()
+
+    def _fileno(self) -> int | None:
+        try:
+            return self._port.fileno()
+        except (AttributeError, NotImplementedError, serial.SerialException, OSError, ValueError):
+            return None
+
+    def _write_fd(self, fd: int, data: bytes) -> int:
+        """All of ``data`` into the (non-blocking) port descriptor, waiting for room at most
+        ``write_timeout_s``; TimeoutError only when bytes are still left at that deadline.
+
+        Not pyserial's timed write: it checks its deadline *after* each successful ``os.write``,
+        so a thread descheduled for the timeout (a loaded machine) got "Write timeout" for bytes
+        that had all been accepted, and the port was dropped as lost for nothing."""
+        deadline = time.monotonic() + self.write_timeout_s
+        view = memoryview(data)
+        while view:
+            try:
+                n = os.write(fd, view)
+            except BlockingIOError:
+                n = 0
+            view = view[n:]
+            if not view:
+                break
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise TimeoutError(f"{len(view)} of {len(data)} bytes not taken within {self.write_timeout_s:g} s")
+            select.select([], [fd], [], left)
+        return len(data)
 
     def wait_readable(self, timeout_s: float) -> bool:
         """Block up to ``timeout_s`` until bytes may be read (or a reopen may be due)."""

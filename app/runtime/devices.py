@@ -210,7 +210,7 @@ def build_devices(cfg: Config, clock: Clock, *, sim: bool, pose_store: PoseStore
             ntrip = NtripClient(cfg.ntrip, um982.write_corrections, um982.latest_gga_sentence)
     if world is not None:  # the world paces its clock by what each reader has read
         for reader in readers:
-            world.pace_by(reader.name, lambda tr=reader.transport: (tr.generation, tr.bytes_in))
+            world.pace_by(reader.name, lambda tr=reader.transport: (tr.generation if tr.connected else -1, tr.bytes_in))
     b = cfg.safety.bridge
     # the control thread writes the command line: one non-blocking write, never a wait (BridgeIO)
     feather = _serial(rc.feather, url("feather"), clock, "feather", drain=False)

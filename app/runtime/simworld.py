@@ -187,7 +187,8 @@ class SimWorld:
 
     def pace_by(self, port: str, read_count: Callable[[], tuple[int, int]]) -> None:
         """Let the host reader of ``port`` hold the clock back while it has not read what the world
-        wrote (``_pace_time``); ``read_count()`` is its transport's ``(generation, bytes_in)``.
+        wrote (``_pace_time``); ``read_count()`` is its transport's ``(generation, bytes_in)``,
+        with generation -1 while its port is closed (lost, reopening): a closed port holds nothing.
         Only for the receiver ports and a clock that can be paced; any other port keeps no record
         of unread bytes."""
         self.consumed[port] = read_count
@@ -315,6 +316,8 @@ class SimWorld:
           wrote before the reader's open is never read. At each new open ``generation`` the bytes
           written so far count as consumed, and the record of unread chunks starts afresh
           (``_observe_opens``, before each step's writes);
+        - a reader whose port is closed (lost, waiting out its reopen back-off, which runs on this
+          very clock) holds nothing;
         - a dead reader: a chunk left unread for ``STUCK_READER_WALL_S`` of wall time no longer
           holds the clock (the robot then stops for stale localization, as on the robot).
         """
@@ -323,8 +326,8 @@ class SimWorld:
         wall = time.monotonic()
         for port in PACED_PORTS:
             p, probe, base = self.ptys.get(port), self.consumed.get(port), self._pace_base.get(port)
-            if p is None or probe is None or base is None:
-                continue
+            if p is None or probe is None or base is None or base[0] < 0:
+                continue  # not paced, or its reader's port is closed: time passes, as on the robot
             oldest = p.oldest_unread_s(probe()[1] + base[1])
             if oldest is None:
                 self._held.pop(port, None)

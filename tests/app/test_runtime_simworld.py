@@ -130,10 +130,10 @@ def test_a_reader_that_opens_after_the_first_bytes_does_not_freeze_the_clock(tmp
     world = SimWorld(cfg, clock, PoseStore(tmp_path / "pose.json"))
     port = SerialTransport(world.slave_path("um982"), reopen_backoff_min_s=0.05, reopen_backoff_max_s=0.2)
     try:
-        world.pace_by("um982", lambda: (port.generation, port.bytes_in))
+        world.pace_by("um982", lambda: (port.generation if port.connected else -1, port.bytes_in))
         clock.t = 0.1
         world.step(clock.t)  # the epoch-0 GGA and heading leave at 0.03 s, before any open
-        assert clock.paced[-1] == pytest.approx(0.03)  # held: nobody has read them
+        assert clock.paced[-1] == pytest.approx(0.1)  # no reader has the port open: nothing holds
         port.open()  # ... and the open empties the buffer: those bytes are gone
         for k in range(2, 8):
             clock.t = 0.1 * k
@@ -172,5 +172,30 @@ def test_a_dead_reader_holds_the_clock_only_for_a_while(tmp_path, monkeypatch):
         wall["s"] += 0.02  # unread for longer than STUCK_READER_WALL_S: the reader no longer holds time
         world.step(0.5)
         assert clock.paced[-1] == pytest.approx(0.5)
+    finally:
+        world.close()
+
+
+def test_a_reader_whose_port_is_closed_holds_nothing(tmp_path):
+    """A lost port waits out its reopen back-off on this very clock: holding the clock for its
+    unread bytes would stop the back-off too (as unplugging a cable does not stop time)."""
+    cfg = Config()
+    clock = Clock()
+    world = SimWorld(cfg, clock, PoseStore(tmp_path / "pose.json"))
+    state = {"generation": 1}
+    try:
+        world.pace_by("um982", lambda: (state["generation"], 0))  # open, reads nothing
+        for k in (1, 2):
+            clock.t = 0.1 * k
+            world.step(clock.t)
+        assert clock.paced[-1] == pytest.approx(0.03)  # held by the unread chunk
+        state["generation"] = -1  # the port is lost (closed, reopening later)
+        clock.t = 0.3
+        world.step(clock.t)
+        assert clock.paced[-1] == pytest.approx(0.3)
+        state["generation"] = 2  # reopened: what was written before counts as gone; new bytes hold
+        clock.t = 0.4
+        world.step(clock.t)
+        assert clock.paced[-1] == pytest.approx(0.33)
     finally:
         world.close()

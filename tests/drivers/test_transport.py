@@ -173,3 +173,50 @@ def test_mock_transport_from_bytes_and_functions():
     counter = iter(range(3))
     f = MockTransport(read_fn=lambda n: bytes([next(counter, 0)]))
     assert f.read() == b"\x00" and f.read() == b"\x01"
+
+
+def test_a_write_whose_bytes_were_all_taken_never_times_out(tmp_path, monkeypatch):
+    """pyserial's timed write checks its deadline after each successful os.write: a thread
+    descheduled past write_timeout got "Write timeout" for bytes already taken, and the port was
+    dropped as lost. The transport's own write only times out with bytes still left."""
+    import drivers.transport as transport
+    from tests.support.ptys import Pty
+
+    pty = Pty(tmp_path / "ttyW")
+    t = SerialTransport(str(pty.link), write_timeout_s=0.05)
+    try:
+        t.open()
+        real = transport.time.monotonic
+        calls = {"n": 0}
+
+        def descheduled():  # every later look at the clock is 10 s on: the thread "slept" mid-write
+            calls["n"] += 1
+            return real() + (0.0 if calls["n"] == 1 else 10.0)
+
+        import serial.serialutil
+
+        monkeypatch.setattr(transport.time, "monotonic", descheduled)
+        monkeypatch.setattr(serial.serialutil.Timeout, "TIME", staticmethod(descheduled))  # pyserial's clock too
+        t.write(b"UNLOG\r\n")
+        monkeypatch.setattr(transport.time, "monotonic", real)
+        assert t.connected and t.bytes_out == 7 and t.losses == 0
+        assert pty.read() == b"UNLOG\r\n"
+    finally:
+        t.close()
+        pty.close()
+
+
+def test_a_port_that_takes_nothing_times_out_and_is_dropped(tmp_path):
+    from tests.support.ptys import Pty
+
+    pty = Pty(tmp_path / "ttyFull")  # nobody reads the master: the pty's buffer fills up
+    t = SerialTransport(str(pty.link), write_timeout_s=0.05, drain=False)
+    try:
+        t.open()
+        with pytest.raises(TransportError, match="write \\(timeout\\)"):
+            for _ in range(1000):  # 1 MB at most; a pty holds a few kB
+                t.write(b"x" * 1024)
+        assert not t.connected and t.losses == 1 and "not taken within 0.05 s" in t.last_error
+    finally:
+        t.close()
+        pty.close()
