@@ -57,55 +57,20 @@ unchanged) — the app persists them. Events from operator actions are delivered
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
-from typing import Literal, Sequence
+from dataclasses import dataclass, replace
+from typing import Sequence
 
 from nav.config import Control, Runs
 from nav.controllers.base import ControlInput, Controller
 from nav.controllers.registry import make_alignment, make_controller
+from nav.follower_types import DRIVING, NO_CONTROLLER, FollowerError, FollowerEvent, FollowerResult
 from nav.monitor import state_problems
 from nav.path import Route, Segment, SegmentErrors, segment_complete, segment_errors
 from nav.schedule import scheduled_speed
 from nav.segment_values import SegmentValues
 from nav.types import State
 
-Phase = Literal["idle", "waiting", "aligning", "tracking", "holding", "paused", "finished", "aborted"]
-PHASES: tuple[str, ...] = ("idle", "waiting", "aligning", "tracking", "holding", "paused", "finished", "aborted")
-DRIVING: tuple[str, ...] = ("aligning", "tracking")
-NO_CONTROLLER = "none"
 _NAN = float("nan")
-
-
-class FollowerError(ValueError):
-    """An operator action or a mission that the follower cannot accept in its current phase."""
-
-
-@dataclass(frozen=True, slots=True)
-class FollowerEvent:
-    kind: Literal["transition", "segment_complete"]
-    t_s: float
-    from_phase: str | None = None
-    to_phase: str | None = None
-    reason: str = ""
-    index: int | None = None
-    segments_done: int | None = None
-
-
-@dataclass(frozen=True, slots=True)
-class FollowerResult:
-    v_mps: float
-    w_radps: float
-    phase: str
-    controller: str  # active law: "alignment_turn", the controller name (hybrid: the constituent), "none"
-    segment: int  # mission segment index, 0 for connectors
-    segments_done: int
-    segment_count: int  # target segments n - 1
-    e_y_m: float
-    e_psi_rad: float
-    along_m: float
-    reason: str = ""  # why the robot is held / paused / aborted
-    diagnostics: dict = field(default_factory=dict)
-    events: tuple[FollowerEvent, ...] = ()
 
 
 @dataclass(frozen=True, slots=True)

@@ -22,7 +22,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from nav.config import Config
-from nav.follower import Follower, FollowerError, FollowerEvent, FollowerResult
+from nav.follower import Follower
+from nav.follower_types import FollowerError, FollowerEvent, FollowerResult
 from nav.localization.base import FrontEnd
 from nav.monitor import SafetyMonitor
 from nav.mux import arbitrate

@@ -35,7 +35,7 @@ import time
 from dataclasses import dataclass, field
 
 from nav.config import Config
-from nav.follower import FollowerError
+from nav.follower_types import FollowerError
 from nav.geo import Projection
 from nav.path import Segment, segment_class, segment_errors
 

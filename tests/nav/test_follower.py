@@ -14,7 +14,8 @@ import pytest
 
 from nav.config import Config
 from nav.controllers.base import ControllerError
-from nav.follower import Follower, FollowerError
+from nav.follower import Follower
+from nav.follower_types import FollowerError
 from nav.types import ControlOutput, State
 
 CFG = Config()

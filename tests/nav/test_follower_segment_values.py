@@ -22,7 +22,8 @@ import math
 import pytest
 
 from nav.config import Config
-from nav.follower import Follower, FollowerError
+from nav.follower import Follower
+from nav.follower_types import FollowerError
 from nav.types import ControlOutput, State
 
 CFG = Config()
