@@ -172,8 +172,8 @@ class SimWorld:
         self._truth = self._read_truth()
         self._last_emit_s: dict[str, float] = {}
         self.feather = _FeatherTap()
-        # port -> (open generation, bytes read) of its host reader (SimWorld.pace_by); paces the clock
-        self.consumed: dict[str, Callable[[], tuple[int, int]]] = {}
+        # paced port -> (open generation, bytes read) of its host reader (SimWorld.pace_by)
+        self._readers: dict[str, Callable[[], tuple[int, int]]] = {}
         self._pace_base: dict[str, tuple[int, int]] = {}  # port -> (generation, bytes_out - read at that open)
         self._held: dict[str, tuple[float, float]] = {}  # port -> (oldest unread chunk's time, wall time first seen)
         self._next_save_s = 0.0
@@ -191,8 +191,8 @@ class SimWorld:
         with generation -1 while its port is closed (lost, reopening): a closed port holds nothing.
         Only for the receiver ports and a clock that can be paced; any other port keeps no record
         of unread bytes."""
-        self.consumed[port] = read_count
         if port in PACED_PORTS and port in self.ptys and hasattr(self.clock, "pace"):
+            self._readers[port] = read_count
             self.ptys[port].paced = True
 
     def call(self, fn: Callable[[SimBytes], object]) -> Future:
@@ -295,10 +295,8 @@ class SimWorld:
     def _observe_opens(self) -> None:
         """At a reader's new open ``generation``, count what the world has written so far as
         consumed (pyserial's open emptied the input buffer) and forget the unread chunks."""
-        for port, probe in self.consumed.items():
-            p = self.ptys.get(port)
-            if p is None:
-                continue
+        for port, probe in self._readers.items():
+            p = self.ptys[port]
             generation, read = probe()
             base = self._pace_base.get(port)
             if base is None or base[0] != generation:
@@ -310,7 +308,7 @@ class SimWorld:
         chunk a device reader has not read yet (a starved reader would otherwise see its bytes
         arrive late and the loop stale data).
 
-        Two things must not freeze the simulation (the clock never runs ``sim.max_clock_lead_s``
+        Three things must not freeze the simulation (the clock never runs ``sim.max_clock_lead_s``
         past this time, so a hold that never ends stops everyone's time for good):
         - a (re)open: pyserial empties the input buffer when it opens a port, so what the world
           wrote before the reader's open is never read. At each new open ``generation`` the bytes
@@ -324,11 +322,11 @@ class SimWorld:
         now = self.sb.t_s
         t = now
         wall = time.monotonic()
-        for port in PACED_PORTS:
-            p, probe, base = self.ptys.get(port), self.consumed.get(port), self._pace_base.get(port)
-            if p is None or probe is None or base is None or base[0] < 0:
-                continue  # not paced, or its reader's port is closed: time passes, as on the robot
-            oldest = p.oldest_unread_s(probe()[1] + base[1])
+        for port, probe in self._readers.items():
+            base = self._pace_base.get(port)
+            if base is None or base[0] < 0:
+                continue  # its reader's port is closed: time passes, as on the robot
+            oldest = self.ptys[port].oldest_unread_s(probe()[1] + base[1])
             if oldest is None:
                 self._held.pop(port, None)
                 continue

@@ -22,6 +22,7 @@ from drivers.ntrip import NtripClient, resolve_credentials
 from drivers.ntrip_http import ChunkedDecoder, Credentials, NtripError, build_request, parse_response_head
 from drivers.rtcm import RtcmFramer
 from nav.config import Ntrip
+from tests.support.ntrip_caster import read_request
 
 TESTDATA = Path(__file__).resolve().parents[3] / "shared" / "testdata"
 USCL = (TESTDATA / "pyrtcm/pygpsdata-NTRIP-USCL00CHL0.log").read_bytes()
@@ -64,13 +65,7 @@ class FakeCaster:
                     conn.close()
                     continue
             conn.settimeout(2.0)
-            req = b""
-            while b"\r\n\r\n" not in req:
-                chunk = conn.recv(4096)
-                if not chunk:
-                    break
-                req += chunk
-            head, _, rest = req.partition(b"\r\n\r\n")
+            head, rest, _ = read_request(conn)
             self.requests.append(head + b"\r\n\r\n")
             if rest:
                 self.uploads.append(rest)

@@ -15,7 +15,6 @@ import socket
 import subprocess
 import threading
 import time
-import warnings
 from pathlib import Path
 
 import httpx
@@ -205,38 +204,22 @@ def viewer_token(server) -> str:
     return r.json()["token"]
 
 
-def _start_localized(tmp_path, attempts: int = 3, make=None) -> Server:
-    """A server whose simulated receivers have produced a valid state (``make(attempt)`` builds
-    each attempt's server; default: ``serve --sim`` on a fresh database).
+def _start_localized(tmp_path, serve_args: list[str] | None = None) -> Server:
+    """A server (``serve_args`` as :class:`Server`; default ``serve --sim``) whose receivers have
+    produced a valid state within 20 s, else the test fails with the devices' status and the log.
 
-    A fresh ``serve --sim`` that stayed at localization ``no_state`` was seen now and then. The
-    cause (fixed in app.runtime.simworld): the world paces the clock by what each receiver's
-    reader has read, and pyserial empties a port's input buffer when it opens it; when the world
-    wrote its first bytes before the reader's open (a few ms at ``--sim-rate 10`` on a loaded
-    machine), those bytes were never read, the world held the clock at them, and since the clock
-    never runs ``sim.max_clock_lead_s`` past the world, every thread's time stopped for good.
-    (An earlier suspect, the pty tests' kept symlinks, was a real bug too, fixed in 81ccbe9.) The
-    guard stays: a stuck start is written to ``stuck-starts.log`` next to the test's files,
-    reported as a ``StuckStartWarning`` in the session's warnings summary (so it never goes
-    unseen), and a fresh server (new database) is started instead.
+    (A fresh ``serve --sim`` that sometimes never localized was a pacing deadlock in
+    app.runtime.simworld, fixed there: a stuck start is a bug again, not something to retry.)
     """
-    make = make or (lambda attempt: Server(tmp_path / f"rownav-{attempt}.db"))
-    for attempt in range(attempts):
-        srv = make(attempt).start()
-        try:
-            srv.wait(lambda s: s["localization"]["valid"], "valid localization", timeout_s=20.0)
-            return srv
-        except AssertionError as exc:
-            log_path = tmp_path / "stuck-starts.log"
-            with open(log_path, "a") as fh:
-                fh.write(f"attempt {attempt}: {exc}\n{json.dumps(srv.status().get('devices'))}\n{srv.log()}\n")
-            warnings.warn(StuckStartWarning(f"server start {attempt + 1} stayed unlocalized; see {log_path}"))
-            srv.stop()
-    raise AssertionError(f"no server reached valid localization in {attempts} starts; see {tmp_path}/stuck-starts.log")
-
-
-class StuckStartWarning(UserWarning):
-    """A fresh simulated server did not localize (see ``_start_localized``)."""
+    srv = Server(tmp_path / "rownav.db", serve_args=serve_args).start()
+    try:
+        srv.wait(lambda s: s["localization"]["valid"], "valid localization", timeout_s=20.0)
+    except AssertionError as exc:
+        devices = json.dumps(srv.status().get("devices"))
+        log = srv.log()
+        srv.stop()
+        raise AssertionError(f"{exc}\ndevices: {devices}\nserver log:\n{log}") from None
+    return srv
 
 
 @pytest.fixture
@@ -251,13 +234,12 @@ def server(tmp_path):
 @pytest.fixture
 def start_localized(tmp_path):
     """A factory: ``start_localized(serve_args)`` starts a server with those ``serve`` arguments
-    instead of ``--sim`` (e.g. ``["--config", FILE]``: hardware mode) and waits for a valid state,
-    retried as :func:`_start_localized` does; every server it started is stopped at the end."""
+    instead of ``--sim`` (e.g. ``["--config", FILE]``: hardware mode) and waits for a valid state
+    (:func:`_start_localized`); every server it started is stopped at the end."""
     started: list[Server] = []
 
     def start(serve_args: list[str]) -> Server:
-        srv = _start_localized(tmp_path, make=lambda attempt: Server(tmp_path / f"rownav-{attempt}.db",
-                                                                     serve_args=serve_args))
+        srv = _start_localized(tmp_path, serve_args)
         started.append(srv)
         return srv
 

@@ -15,6 +15,19 @@ import threading
 import time
 
 
+def read_request(conn: socket.socket) -> tuple[bytes, bytes, bool]:
+    """An NTRIP/HTTP request from ``conn``: (head without its blank line, the bytes after it,
+    whether the blank line came before the client stopped sending)."""
+    req = b""
+    while b"\r\n\r\n" not in req:
+        chunk = conn.recv(4096)
+        if not chunk:
+            break
+        req += chunk
+    head, sep, rest = req.partition(b"\r\n\r\n")
+    return head, rest, bool(sep)
+
+
 class StreamingCaster:
     def __init__(self, frames: list[bytes], mountpoint: str, user: str, password: str,
                  frames_per_send: int = 8, period_s: float = 0.2):
@@ -51,13 +64,9 @@ class StreamingCaster:
     def _serve(self, conn: socket.socket) -> None:
         try:
             conn.settimeout(2.0)
-            req = b""
-            while b"\r\n\r\n" not in req:
-                chunk = conn.recv(4096)
-                if not chunk:
-                    return
-                req += chunk
-            head, _, rest = req.partition(b"\r\n\r\n")
+            head, rest, complete = read_request(conn)
+            if not complete:
+                return
             self.requests.append(head)
             if rest:
                 self.uploads.append(rest)

@@ -104,6 +104,18 @@ function explain(err, what) {
   return `${what} failed: ${msg}`;
 }
 
+/** One list row of either card: the name with its role and (when it is this browser's) a
+ *  "this …" tag, muted detail lines, and the row's one action button. */
+function accessRow(attrs, name, role, current, lines, button) {
+  return h("li", { class: "access-item", ...attrs, "data-current": current ? "1" : null },
+    h("div", { class: "access-text" },
+      h("strong", {}, name,
+        h("span", { class: "tag", "data-role": role }, role),
+        current ? h("span", { class: "tag", "data-testid": current[0] }, current[1]) : null),
+      ...lines.map((line) => h("span", { class: "muted" }, line))),
+    h("div", { class: "access-actions" }, button));
+}
+
 // ---------------------------------------------------------------- logged-in browsers
 
 function renderSessions(ctx, signedOut) {
@@ -116,15 +128,10 @@ function renderSessions(ctx, signedOut) {
   ul.replaceChildren(...sessions.map((s) => {
     const end = h("button", { type: "button", class: "btn danger small", "data-testid": `session-end-${s.id}` }, "Log out");
     end.addEventListener("click", () => endSession(ctx, signedOut, s, end));
-    return h("li", { class: "access-item", "data-session-id": s.id, "data-testid": `session-${s.id}`,
-      "data-current": s.current ? "1" : null },
-    h("div", { class: "access-text" },
-      h("strong", {}, tokenName(s.label, s.token_id),
-        h("span", { class: "tag", "data-role": s.role }, s.role),
-        s.current ? h("span", { class: "tag", "data-testid": "this-browser" }, "this browser") : null),
-      h("span", { class: "muted" }, `${shortAgent(s.user_agent)} · ${s.client || "unknown address"}`),
-      h("span", { class: "muted" }, `logged in ${fmtTime(s.created_at)} · last used ${fmtTime(s.last_used || s.created_at)}`)),
-    h("div", { class: "access-actions" }, end));
+    return accessRow({ "data-session-id": s.id, "data-testid": `session-${s.id}` },
+      tokenName(s.label, s.token_id), s.role, s.current ? ["this-browser", "this browser"] : null,
+      [`${shortAgent(s.user_agent)} · ${s.client || "unknown address"}`,
+        `logged in ${fmtTime(s.created_at)} · last used ${fmtTime(s.last_used || s.created_at)}`], end);
   }));
 }
 
@@ -155,14 +162,9 @@ function renderTokens(ctx, signedOut, tokens) {
   ul.replaceChildren(...tokens.map((t) => {
     const revoke = h("button", { type: "button", class: "btn danger small", "data-testid": `token-revoke-${t.id}` }, "Revoke");
     revoke.addEventListener("click", () => revokeToken(ctx, signedOut, t, revoke));
-    return h("li", { class: "access-item", "data-token-id": t.id, "data-testid": `token-${t.id}`,
-      "data-current": t.current ? "1" : null },
-    h("div", { class: "access-text" },
-      h("strong", {}, tokenName(t.label, t.id),
-        h("span", { class: "tag", "data-role": t.role }, t.role),
-        t.current ? h("span", { class: "tag", "data-testid": "this-token" }, "this token") : null),
-      h("span", { class: "muted" }, `created ${fmtTime(t.created_at)} · last used ${t.last_used ? fmtTime(t.last_used) : "never"}`)),
-    h("div", { class: "access-actions" }, revoke));
+    return accessRow({ "data-token-id": t.id, "data-testid": `token-${t.id}` },
+      tokenName(t.label, t.id), t.role, t.current ? ["this-token", "this token"] : null,
+      [`created ${fmtTime(t.created_at)} · last used ${t.last_used ? fmtTime(t.last_used) : "never"}`], revoke);
   }));
 }
 
